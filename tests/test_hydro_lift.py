@@ -88,11 +88,40 @@ def test_attack_angle_of_eq_5_and_its_folding():
     assert folded_attack_angle(-0.5, 2.0) == attack_angle(-0.5, 2.0)
 
 
-def test_force_acts_at_the_centre_of_pressure_and_scales_with_area():
-    model = fin_model(leading_edge=[0.3, 0.0, 0.0])  # CP a quarter chord (0.025 m) behind it
+def lever(f):
+    """x of the point on the chord line (body X axis) where the force f of a wrench acts: M_y = z F_x - x F_z."""
+    return -f[4] / f[2]
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.2, 0.6, 1.2, np.pi / 2])
+def test_centre_of_pressure_travels_from_quarter_chord_to_mid_chord(alpha):
+    """Chord 0.1 m, leading edge at x = 0.3: x_cp = 0.3 - 0.1 (1/4 + 1/4 (2|alpha|/pi)) for flow from the
+    leading edge, mirrored about mid-chord (x = 0.25) for flow from the trailing edge; at 90 deg both at 0.25."""
+    model = fin_model(leading_edge=[0.3, 0.0, 0.0])
+    behind = 0.1 * (0.25 + 0.25 * 2 * alpha / np.pi)
+    for direction, expected in ((1.0, 0.3 - behind), (-1.0, 0.2 + behind)):
+        f = wrench(model, [direction * np.cos(alpha), 0.0, np.sin(alpha)])
+        assert lever(f) == pytest.approx(expected, abs=1e-12)
+    fixed = fin_model(leading_edge=[0.3, 0.0, 0.0], cp_travel=False)
+    for direction in (1.0, -1.0):
+        assert lever(wrench(fixed, [direction * np.cos(alpha), 0.0, np.sin(alpha)])) == pytest.approx(0.275, abs=1e-12)
+
+
+def test_travelling_centre_of_pressure_gives_a_plate_pitch_stability_about_its_trim_angle():
+    """A plate whose pivot sits at x_g behind the leading edge trims where x_cp(alpha) = x_g, i.e. at
+    alpha* = pi/2 (x_g - 1/4) / (1/2 - 1/4), and the moment about the pivot restores the angle (dM/dalpha < 0)."""
+    x_g = 0.35
+    model = fin_model(leading_edge=[0.1 * x_g, 0.0, 0.0])  # pivot (body origin) x_g c behind the leading edge
+    trim = 0.5 * np.pi * (x_g - 0.25) / 0.25
+    moment = [wrench(model, [np.cos(a), 0.0, np.sin(a)])[4] for a in (trim - 0.05, trim, trim + 0.05)]
+    # a rotation +theta about y turns this body-frame velocity to the angle alpha + theta: M_y > 0 below the trim
+    # and < 0 above it drive alpha back (the CP is ahead of the pivot below the trim, behind it above)
+    assert abs(moment[1]) < 1e-12 and moment[0] > 1e-3 and moment[2] < -1e-3
+
+
+def test_force_scales_with_area():
+    model = fin_model(leading_edge=[0.3, 0.0, 0.0])
     f = wrench(model, [1.0, 0.0, 0.2])
-    cp = np.array([0.275, 0.0, 0.0])
-    assert np.allclose(f[3:], np.cross(cp, f[:3]), atol=1e-12)
     assert np.allclose(wrench(model, [1.0, 0.0, 0.2], area_scale=[2.5]), 2.5 * f)
 
 

@@ -5,6 +5,7 @@ import pytest
 
 from raybot_fmu.errors import VehicleFileError
 from raybot_fmu.hydro import BodyHydroSpec, EnvironmentSpec, compile_hydro, parse_body_hydro, parse_environment
+from raybot_fmu.hydro.params import cp_geometry
 from raybot_fmu.tables import Table
 from raybot_fmu.vehicle import load_vehicle
 from raybot_fmu.spec import BodySpec, Shape, VehicleSpec
@@ -26,13 +27,17 @@ def test_defaults():
     assert not h.unsteady_lift and not h.leading_edge_suction and h.lift_area == 0.0
 
 
-def test_centre_of_pressure_defaults_to_quarter_chord_behind_the_leading_edge():
+def test_centre_of_pressure_travels_from_quarter_chord_behind_the_leading_edge_to_mid_chord():
     h = hydro({"lift_area": 0.05, "normal_coefficient": 1.0}, BOX)
-    assert h.chord_length == pytest.approx(0.3)
-    assert np.allclose(h.center_of_pressure, [0.15 - 0.075, 0, 0])
+    assert h.chord_length == pytest.approx(0.3) and np.allclose(h.leading_edge, [0.15, 0, 0]) and h.cp_travel
+    reference, travel = cp_geometry(h)  # mid-chord, and the 0.25 c the CP sits ahead of it at small angles
+    assert np.allclose(reference, [0, 0, 0]) and travel == pytest.approx(0.075)
     h = hydro({"lift_area": 0.05, "chord": [-2, 0, 0], "leading_edge": [-0.1, 0, 0], "chord_length": 0.2,
-               "cp_chord_fraction": 0.5}, BARE)
-    assert np.allclose(h.chord, [-1, 0, 0]) and np.allclose(h.center_of_pressure, [0.0, 0, 0])
+               "cp_chord_fraction": 0.4, "cp_travel": False}, BARE)
+    reference, travel = cp_geometry(h)
+    assert np.allclose(h.chord, [-1, 0, 0]) and np.allclose(reference, [-0.02, 0, 0]) and travel == 0.0
+    h = hydro({"lift_area": 0.05, "center_of_pressure": [0.01, 0, 0], "chord_length": 0.2}, BARE)
+    assert not h.cp_travel and cp_geometry(h)[1] == 0.0 and np.allclose(cp_geometry(h)[0], [0.01, 0, 0])
 
 
 @pytest.mark.parametrize("table, key", [
@@ -61,6 +66,7 @@ def test_environment_refusals(table, key):
     ({"unsteady_lift": True}, "unsteady_lift", None),
     ({"leading_edge_suction": True, "lift_area": 0.1, "stall_angle": float(np.pi / 2)}, "stall_angle", None),
     ({"leading_edge": [0, 0, 0], "center_of_pressure": [0, 0, 0]}, "center_of_pressure", None),
+    ({"lift_area": 0.1, "center_of_pressure": [0, 0, 0], "cp_travel": True}, "cp_travel", BOX),
     ({"buoyancy": 1}, "buoyancy", None),
     ({"lift_aera": 0.1}, "lift_aera", None),
     ({"drag_coefficient": [1, 1, 1]}, "drag_coefficient", BARE),
@@ -115,7 +121,7 @@ def test_vehicle_file_sections_reach_the_model(tmp_path):
     assert model.density == 1025.0 and model.moving_water
     assert model.drag_quadratic[0, :3] == pytest.approx(0.5 * 1025 * np.array([0.8, 1.0, 1.2]) *
                                                         [0.3 * 0.1, 0.5 * 0.1, 0.5 * 0.3])
-    assert model.lift_area[0] == 0.15 and np.allclose(model.center_of_pressure[0], [0.125, 0, 0])
+    assert model.lift_area[0] == 0.15 and np.allclose(model.cp_reference[0], 0) and model.cp_travel[0] == pytest.approx(0.125)
     path.write_text(VEHICLE.replace("stall_angle = 0.35", "stall_angle = 0.35\nnormal = [1.0, 0.0, 0.0]"))
     with pytest.raises(VehicleFileError) as err:
         load_vehicle(path)

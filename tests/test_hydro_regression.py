@@ -2,8 +2,9 @@
 
 tests/data/hydro_regression.npz holds poses and velocities from a short simulate_system swim of
 raybot_tail and raybot_full, some of them lifted so that the bodies straddle z = 0, and the wrenches
-and lag states the numpy implementation computed for them before the loads were compiled into a
-CasADi kernel. Variants switch on the terms the shipped files leave off: unsteady lift, leading-edge
+and lag states that `loads` evaluated with plain numpy computed for them (first before the loads were
+compiled into a CasADi kernel; recomputed so when the centre of pressure began to travel with the attack
+angle — an intended change of the physics). Variants switch on the terms the shipped files leave off: unsteady lift, leading-edge
 suction, a constant plus oscillating current, and a lifting-area scale.
 """
 

@@ -18,14 +18,14 @@ import numpy as np
 
 from ..errors import InputValueError
 from ..multibody.kernels import Kernel, compiled
-from ..spatial import quat_normalize, skew
+from ..spatial import quat_normalize
 from .added_mass import added_mass_coriolis
 from .buoyancy import SurfaceGeometry, buoyancy_force, compile_surface_geometry, submerged
 from .current import current_velocity
 from .drag import drag_wrench
 from .geometry import cross, point_transform, projected_areas
 from .lift import folded_attack_angle, lift_force, sign, sine_law
-from .params import BodyHydroSpec, EnvironmentSpec, body_hydro_error, complete_body_hydro
+from .params import BodyHydroSpec, EnvironmentSpec, body_hydro_error, complete_body_hydro, cp_geometry
 from .unsteady import advance_lags, circulatory_force
 
 NO_LOADS = BodyHydroSpec(buoyancy=False, added_mass=False, drag=False, lift=False, froude_krylov=False)
@@ -50,9 +50,9 @@ class HydroModel:
     lift_bodies: np.ndarray  # (L,) body indices
     chord: np.ndarray  # (L, 3)
     normal: np.ndarray  # (L, 3)
-    center_of_pressure: np.ndarray  # (L, 3)
-    cp_transform: np.ndarray  # (L, 3, 6): v_cp = cp_transform nu_r (top rows of point_transform)
-    cp_skew: np.ndarray  # (L, 3, 3): S(r_CP)
+    cp_reference: np.ndarray  # (L, 3) r_0 of params.cp_geometry: mid-chord (travelling CP) or the fixed CP
+    cp_reference_transform: np.ndarray  # (L, 3, 6): v_0 = T nu_r, the velocity at r_0 (top rows of point_transform)
+    cp_travel: np.ndarray  # (L,) e [m]: r_CP = r_0 + e sign(v_av.c) (1 - 2|alpha_f|/pi) c_cs; 0 where fixed
     lift_area: np.ndarray  # (L,)
     normal_c0: np.ndarray  # (L,)
     tangential_c0: np.ndarray  # (L,)
@@ -112,7 +112,8 @@ def compile_hydro(spec) -> HydroModel:
     def lift_array(get, shape=()):
         return np.array([get(h) for h in hl], dtype=float).reshape((len(hl),) + shape)
 
-    cp = lift_array(lambda h: h.center_of_pressure, (3,))
+    cp = [cp_geometry(h) for h in hl]
+    cp_reference = np.array([r for r, _ in cp], dtype=float).reshape(len(hl), 3)
 
     return HydroModel(
         names=tuple(b.name for b in bodies), density=rho, gravity=float(spec.gravity), environment=env,
@@ -125,7 +126,8 @@ def compile_hydro(spec) -> HydroModel:
                                                  for c, h in zip(cb, hydro)], dtype=float)),
         lift_bodies=np.array(lifting, dtype=int),
         chord=lift_array(lambda h: h.chord, (3,)), normal=lift_array(lambda h: h.normal, (3,)),
-        center_of_pressure=cp, cp_transform=point_transform(cp)[:, :3, :], cp_skew=skew(cp),
+        cp_reference=cp_reference, cp_reference_transform=point_transform(cp_reference)[:, :3, :],
+        cp_travel=np.array([e for _, e in cp], dtype=float),
         lift_area=lift_array(lambda h: h.lift_area), normal_c0=lift_array(lambda h: h.normal_coefficient),
         tangential_c0=lift_array(lambda h: h.tangential_coefficient), stall_angle=lift_array(lambda h: h.stall_angle),
         suction_efficiency=lift_array(lambda h: h.suction_efficiency * h.leading_edge_suction),
@@ -194,7 +196,13 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt, area_scale):
 
     if len(model.lift_bodies):
         i = model.lift_bodies
-        v_cp = (model.cp_transform @ nu_r[i][..., None])[..., 0]
+        # the CP's place on the chord follows the attack angle seen at r_0; the load uses the velocity at the CP
+        v_0 = (model.cp_reference_transform @ nu_r[i][..., None])[..., 0]
+        vc_0 = (v_0 * model.chord).sum(axis=-1)
+        alpha_0 = folded_attack_angle((v_0 * model.normal).sum(axis=-1), vc_0)
+        travel = model.cp_travel * sign(vc_0) * (1.0 - (2.0 / np.pi) * np.abs(alpha_0))
+        r_cp = model.cp_reference + travel[:, None] * model.chord
+        v_cp = nu_r[i, :3] + cross(nu_r[i, 3:], r_cp)
         vn = (v_cp * model.normal).sum(axis=-1)
         vc = (v_cp * model.chord).sum(axis=-1)
         alpha_f = folded_attack_angle(vn, vc)
@@ -212,7 +220,7 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt, area_scale):
         f_cs = lift_force(normal_force, dyn, alpha_f, sign(vc), model.chord, model.normal,
                           model.tangential_c0, model.stall_angle, model.suction_efficiency)
         total[i, :3] += f_cs
-        total[i, 3:] += (model.cp_skew @ f_cs[..., None])[..., 0]
+        total[i, 3:] += cross(r_cp, f_cs)
     return total, lag
 
 

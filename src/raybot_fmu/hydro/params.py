@@ -56,8 +56,9 @@ class BodyHydroSpec:
     normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))  # n_cs, unit
     chord_length: float | None = None  # m; None: the shape's extent along `chord`
     leading_edge: np.ndarray | None = None  # m, body frame, mid-span point of the leading edge
-    center_of_pressure: np.ndarray | None = None  # m, body frame; None: cp_chord_fraction behind the leading edge
-    cp_chord_fraction: float = 0.25
+    center_of_pressure: np.ndarray | None = None  # m, body frame, fixed; None: placed on the chord (cp_geometry)
+    cp_chord_fraction: float = 0.25  # x_0: the CP's distance behind the leading edge at small attack angles / chord
+    cp_travel: bool | None = None  # CP moves to mid-chord as |alpha| -> 90 deg; None: unless center_of_pressure
     normal_coefficient: float = 0.0  # C_N0
     tangential_coefficient: float = 0.0  # C_T0
     stall_angle: float = np.pi / 4  # delta_stall, rad
@@ -113,6 +114,7 @@ def parse_body_hydro(table: Table, body: BodySpec | None = None) -> BodyHydroSpe
         leading_edge=_optional_array(table, "leading_edge"),
         center_of_pressure=_optional_array(table, "center_of_pressure"),
         cp_chord_fraction=table.get_float("cp_chord_fraction", d.cp_chord_fraction, low=0.0, high=1.0),
+        cp_travel=table.get_bool("cp_travel") if table.has("cp_travel") else None,
         normal_coefficient=table.get_float("normal_coefficient", d.normal_coefficient),
         tangential_coefficient=table.get_float("tangential_coefficient", d.tangential_coefficient),
         stall_angle=table.get_float("stall_angle", d.stall_angle, positive=True, high=np.pi / 2),
@@ -147,27 +149,46 @@ def _check_surface_axes(spec: BodyHydroSpec, error) -> None:
 
 
 def complete_body_hydro(spec: BodyHydroSpec, body: BodySpec, error) -> BodyHydroSpec:
-    """Check `spec` against its body and fill chord_length and center_of_pressure; error(key, msg) reports."""
+    """Check `spec` against its body and fill chord_length, leading_edge and cp_travel; error(key, msg) reports.
+
+    Idempotent: compile_hydro runs it again on completed specs.
+    """
     _check_surface_axes(spec, error)
     if np.any(spec.drag_coefficient > 0) and body.shape is None:
         raise error("drag_coefficient", "needs the body's [body.shape] for the projected areas")
-    chord_length, cp = spec.chord_length, spec.center_of_pressure
-    if spec.lift_area > 0 and cp is None:
+    fixed = spec.center_of_pressure is not None
+    if fixed and spec.cp_travel:
+        raise error("cp_travel", "a fixed center_of_pressure cannot travel: give leading_edge (or let the shape "
+                                 "place it) and cp_chord_fraction instead, or set cp_travel = false")
+    chord_length, leading_edge = spec.chord_length, spec.leading_edge
+    if spec.lift_area > 0 and not fixed:
         if chord_length is None:
             if body.shape is None:
                 raise error("chord_length", "required for a lifting surface on a body without a shape")
             chord_length = _extent(body.shape, spec.chord)
-        if spec.leading_edge is not None:
-            leading_edge = spec.leading_edge
-        else:
+        if leading_edge is None:
             centre = np.zeros(3) if body.shape is None else np.asarray(body.shape.center, dtype=float)
             leading_edge = centre + 0.5 * chord_length * spec.chord
-        cp = leading_edge - spec.cp_chord_fraction * chord_length * spec.chord
     if spec.unsteady_lift and chord_length is None:
         if body.shape is None:
             raise error("chord_length", "required by unsteady_lift (the semi-chord sets the wake's time scale)")
         chord_length = _extent(body.shape, spec.chord)
-    return replace(spec, chord_length=chord_length, center_of_pressure=cp)
+    return replace(spec, chord_length=chord_length, leading_edge=leading_edge, cp_travel=not fixed and spec.cp_travel is not False)
+
+
+def cp_geometry(spec: BodyHydroSpec) -> tuple[np.ndarray, float]:
+    """(r_0, e) of a completed lifting surface: r_CP(alpha) = r_0 + e sign(v_av.c) (1 - 2|alpha_f|/pi) c_cs.
+
+    Travelling CP: r_0 = leading_edge - c/2 c_cs (mid-chord), e = (1/2 - x_0) c, so r_CP is x_0 c behind the
+    edge meeting the flow at small |alpha_f| and at mid-chord at 90 deg. Otherwise r_CP = r_0 is fixed: the
+    given center_of_pressure, or x_0 c behind the leading edge (e = 0).
+    """
+    if spec.center_of_pressure is not None:
+        return np.asarray(spec.center_of_pressure, dtype=float), 0.0
+    x0, c = spec.cp_chord_fraction, spec.chord_length
+    if spec.cp_travel:
+        return spec.leading_edge - 0.5 * c * spec.chord, (0.5 - x0) * c
+    return spec.leading_edge - x0 * c * spec.chord, 0.0
 
 
 def body_hydro_error(source: str, body_name: str):
