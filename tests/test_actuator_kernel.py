@@ -64,5 +64,5 @@ def test_pickled_model_rebuilds_its_kernel_and_steps_identically():
     model = act.compile_actuator(load_vehicle("raybot_tail").actuator)
     first = _run(model)  # builds the kernel
     clone = pickle.loads(pickle.dumps(model))
-    assert "_kernel" not in clone.mechanism.__dict__
+    assert "_compiled_kernel" not in clone.mechanism.__dict__
     np.testing.assert_array_equal(_run(clone), first)

@@ -57,3 +57,16 @@ def test_fluid_wrenches_match_the_recorded_values(variant):
             assert np.max(np.abs(lag_new - lag_out[k, j])) <= 1e-12 * max(1.0, np.max(np.abs(lag_out[k, j])))
         piercing += bool(np.any(r[:, 2] > -0.02))
     assert piercing >= 2  # the surface cut's piercing cases are among the pinned states
+
+
+def test_pickled_model_drops_its_kernel_and_computes_the_same():
+    import pickle
+
+    data = np.load(DATA)
+    model = compile_hydro(vehicle("raybot_full"))
+    state = data["raybot_full/r"][1], data["raybot_full/q"][1], data["raybot_full/nu"][1], data["raybot_full/lag"][1]
+    first = evaluate(model, *state, None)  # traces and keeps the kernel
+    clone = pickle.loads(pickle.dumps(model))
+    assert "_compiled_kernel" in model.__dict__ and "_compiled_kernel" not in clone.__dict__
+    for a, b in zip(first, evaluate(clone, *state, None)):
+        np.testing.assert_array_equal(a, b)

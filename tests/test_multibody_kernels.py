@@ -120,7 +120,7 @@ def test_a_limit_holds_the_bound_it_reached():
 def test_model_pickles_without_kernels_and_steps_the_same(moving):
     model, s, u = moving
     again = pickle.loads(pickle.dumps(model))
-    assert "_kernels" not in again.__dict__
+    assert "_compiled_kernels" not in again.__dict__
     a = step(model, s, np.zeros((model.n_bodies, 6)), u, 1e-3)
     b = step(again, s, np.zeros((model.n_bodies, 6)), u, 1e-3)
     assert np.array_equal(a.r, b.r) and np.array_equal(a.q, b.q) and np.array_equal(a.nu, b.nu)

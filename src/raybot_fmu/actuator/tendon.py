@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..multibody.kernels import Kernel, compiled
+from ..multibody.kernels import Kernel, KeepsCompiled, compiled
 from ..spatial import as_array, less, norm, where
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -42,7 +42,7 @@ class Chain:
 
 
 @dataclass(frozen=True)
-class TendonGeometry:
+class TendonGeometry(KeepsCompiled):
     """All routes stacked: point i lies on body point_body[i] (-1 = servo horn); segments join
     seg_start[j] -> seg_end[j] of route seg_route[j]; incidence (routes, segments) sums them."""
 
@@ -63,16 +63,8 @@ class TendonGeometry:
     def kernel(self) -> Kernel:
         """`geometry_forces` compiled (theta (1,), omega (1,), q (n,), qdot (n,)) -> (tau (n,), tau_L (1,),
         T (m,), e (n, 3)), built on first use and kept; geometries of equal content share the Function."""
-        kernel = self.__dict__.get("_kernel")
-        if kernel is None:
-            n = len(self.chain.axis)
-            kernel = compiled(self, geometry_forces, [(1,), (1,), (n,), (n,)])
-            object.__setattr__(self, "_kernel", kernel)
-        return kernel
-
-    def __getstate__(self):
-        """Pickle without the compiled kernel (CasADi buffers); it is rebuilt on first use."""
-        return {k: v for k, v in self.__dict__.items() if k != "_kernel"}
+        n = len(self.chain.axis)
+        return self._kept("_compiled_kernel", lambda: compiled(self, geometry_forces, [(1,), (1,), (n,), (n,)]))
 
 
 def compile_chain(hinges: "tuple[HingeGeometry, ...]") -> Chain:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputValueError
-from ..multibody.kernels import Kernel, compiled
+from ..multibody.kernels import Kernel, KeepsCompiled, compiled
 from ..spatial import quat_normalize
 from .added_mass import added_mass_coriolis
 from .buoyancy import SurfaceGeometry, buoyancy_force, compile_surface_geometry, submerged
@@ -32,7 +32,7 @@ NO_LOADS = BodyHydroSpec(buoyancy=False, added_mass=False, drag=False, lift=Fals
 
 
 @dataclass(frozen=True)
-class HydroModel:
+class HydroModel(KeepsCompiled):
     """Arrays over the N bodies (switched-off terms have zero coefficients); lifting surfaces over L of them."""
 
     names: tuple[str, ...]
@@ -62,10 +62,6 @@ class HydroModel:
     semi_chord: np.ndarray  # (L,) m, 1 where unsteady lift is off
     any_unsteady: bool
     moving_water: bool  # a current (constant or varying) is set
-
-    def __getstate__(self):
-        """Pickle without the compiled kernel (CasADi buffers); it is rebuilt on first use."""
-        return {k: v for k, v in self.__dict__.items() if k != "_kernel"}
 
 
 @dataclass(frozen=True)
@@ -226,12 +222,9 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt, area_scale):
 
 def _kernel(model: HydroModel) -> Kernel:
     """The compiled `loads` of the model, traced on its first use and kept on it (own buffers)."""
-    kernel = model.__dict__.get("_kernel")
-    if kernel is None:
-        n = len(model.names)
-        kernel = compiled(model, loads, [(1,), (n, 3), (n, 4), (n, 3), (n, 3), (n, 2), (1,), (n,)])
-        object.__setattr__(model, "_kernel", kernel)
-    return kernel
+    n = len(model.names)
+    return model._kept("_compiled_kernel", lambda: compiled(model, loads, [(1,), (n, 3), (n, 4), (n, 3), (n, 3),
+                                                                           (n, 2), (1,), (n,)]))
 
 
 def fluid_wrenches(model: HydroModel, t: float, r, q, v, w, filter_state: FilterState, dt: float,

@@ -207,6 +207,25 @@ _TRACED = {}  # digest of (owner, function, input shapes) -> (Function, output s
 _TRACED_LIMIT = 64
 
 
+class KeepsCompiled:
+    """Mixin of the frozen models that keep what they compile: `_kept(name, build)` builds it on first use
+    and stores it on the instance; pickling (process pools) drops it, since CasADi buffers do not pickle,
+    and the copy rebuilds it on its first use."""
+
+    def _kept(self, name: str, build):
+        value = self.__dict__.get(name)
+        if value is None:
+            value = build()
+            object.__setattr__(self, name, value)
+        return value
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if not k.startswith(_KEPT)}
+
+
+_KEPT = "_compiled_"  # prefix of the names KeepsCompiled stores
+
+
 def compiled(owner, fn, shapes) -> Kernel:
     """fn(owner, *arrays of the given shapes) traced and wrapped as a Kernel with its own buffers; the
     traced Function is shared, within the process, by owners of equal content (their fields' digest)."""

@@ -20,14 +20,14 @@ from ..spatial import cross, quat_conj, quat_from_axis_angle, quat_mul, quat_nor
 from ..spec import JOINT_DOFS, WORLD, VehicleSpec
 from . import constraints as cons
 from .joints import HINGE, SLIDER, UNIVERSAL_1, UNIVERSAL_2, CoordinateSet
-from .kernels import Kernels
+from .kernels import Kernels, KeepsCompiled
 from .rigid_body import cg_shift, generalized_inertia
 
 LOOP_CLOSURE_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
-class MultibodyModel:
+class MultibodyModel(KeepsCompiled):
     """Everything constant of a multibody system; see compile_model."""
 
     body_names: tuple[str, ...]
@@ -62,15 +62,7 @@ class MultibodyModel:
     @property
     def kernels(self) -> Kernels:
         """The compiled step phases (kernels.py), built on first use (~0.5 s for 9 bodies) and kept."""
-        kernels = self.__dict__.get("_kernels")
-        if kernels is None:
-            kernels = Kernels(self)
-            object.__setattr__(self, "_kernels", kernels)
-        return kernels
-
-    def __getstate__(self):
-        """Pickle without the compiled kernels (CasADi buffers); they are rebuilt on first use."""
-        return {k: v for k, v in self.__dict__.items() if k != "_kernels"}
+        return self._kept("_compiled_kernels", lambda: Kernels(self))
 
 
 @dataclass(frozen=True)
