@@ -17,10 +17,12 @@ from pathlib import Path
 import numpy as np
 
 
-def _fmu(path, name, log):
+def _fmu(path, name, log, md=None):
+    """An initialized FMU2Slave of the FMU at path and its name -> value reference map (md: its model
+    description when the caller has read it already)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
-    md = read_model_description(path)
+    md = md or read_model_description(path)
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=name)
     fmu.instantiate(callbacks=log.callbacks, loggingOn=True)

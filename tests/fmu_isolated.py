@@ -21,7 +21,7 @@ def _instance(path: str, name: str, log):
 
     from fmi_isolated import _fmu  # the toy tests' instantiation (this script's folder is on sys.path)
     md = read_model_description(path)
-    fmu, vr = _fmu(path, name, log)
+    fmu, vr = _fmu(path, name, log, md)
     inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
     step = md.defaultExperiment.stepSize if md.defaultExperiment and md.defaultExperiment.stepSize else 1e-3
