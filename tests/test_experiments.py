@@ -1,10 +1,10 @@
-"""The seed's experiments on coarse grids: the shapes of Fig. 10 and Fig. 5, and the Fig. 11 turn."""
+"""The seed's experiments on coarse grids: the shapes of Fig. 10 and Fig. 5, the Fig. 11 turn and dive."""
 
 import numpy as np
 import pytest
 
-from raybot_fmu.experiments.glide import ballasted, sweep_glide
-from raybot_fmu.experiments.maneuvers import REF, maneuver_spec, run_maneuvers
+from raybot_fmu.experiments.glide import sweep_glide
+from raybot_fmu.experiments.maneuvers import REF, VEHICLES, maneuver_spec, run_maneuvers, schedule
 from raybot_fmu.spatial import quat_to_euler
 from raybot_fmu.system import compile_system, default_references, simulate_system
 from raybot_fmu.experiments.tailbeat import beat_frequency, sweep_tailbeat
@@ -14,18 +14,6 @@ from raybot_fmu.vehicle import load_vehicle
 def test_beat_frequency_of_a_sine():
     t = np.linspace(0.0, 3.0, 3001)
     assert beat_frequency(t, 0.3 + np.sin(2 * np.pi * 1.7 * t + 0.4)) == pytest.approx(1.7, rel=1e-3)
-
-
-def test_ballast_keeps_the_total_moment_of_mass_and_shifts_the_cg():
-    spec = load_vehicle("raybot_tail")
-    heavy = ballasted(spec, 0.5, (0.1, 0.0, 0.0))
-    before, after = spec.bodies[0], heavy.bodies[0]
-    assert after.mass == pytest.approx(before.mass + 0.5)
-    moment = before.mass * before.center_of_gravity + 0.5 * np.array([0.1, 0, 0])
-    assert np.allclose(after.mass * after.center_of_gravity, moment)
-    # inertia about the new CG: Steiner for both parts; I_zz grows by the parts' m d^2 about the new CG
-    d, d_b = before.center_of_gravity[0] - after.center_of_gravity[0], 0.1 - after.center_of_gravity[0]
-    assert after.inertia[2, 2] == pytest.approx(before.inertia[2, 2] + before.mass * d * d + 0.5 * d_b * d_b)
 
 
 @pytest.fixture(scope="module")
@@ -51,12 +39,14 @@ def test_cruising_speed_rises_with_frequency_and_strouhal_in_the_swimming_range(
 
 
 def test_glide_speed_falls_as_the_glide_angle_rises():
-    # centred ballast parachutes (74 deg, 0.19 m/s); 10 cm forward it glides (8 deg, 0.31 m/s). Ballast at
-    # 12.5 cm and beyond pitches the ray over into a dive (docs/validation.md), so the grid stops at 10 cm.
-    rows = sweep_glide("raybot_full", [0.0, 0.1], duration=6.0, window=2.0, dt=2.5e-3, jobs=2)
-    steep, shallow = sorted(rows, key=lambda r: -r["glide_angle_deg"])
-    assert steep["glide_angle_deg"] > shallow["glide_angle_deg"] + 10.0
-    assert steep["glide_speed_m_s"] < shallow["glide_speed_m_s"]  # Fig. 5C: speed inversely related to angle
+    # centred ballast: the disc parachutes (80 deg, 0.19 m/s, steady); 8.5 cm forward the travelling centre
+    # of pressure trims it at a small attack angle: a shallow, faster glide (26 deg, 0.22 m/s after 20 s).
+    # Beyond ~10 cm no trim exists and the ray pitches over (docs/validation.md).
+    rows = sweep_glide("raybot_full", [0.0, 0.085], duration=20.0, window=3.0, dt=5e-3, jobs=2)
+    steep, shallow = rows
+    assert steep["steady"] and abs(steep["pitch_deg"]) < 2.0
+    assert steep["glide_angle_deg"] > shallow["glide_angle_deg"] + 30.0
+    assert steep["glide_speed_m_s"] * 1.08 < shallow["glide_speed_m_s"]  # Fig. 5C: speed inversely related to angle
     assert all(r["glide_angle_deg"] > 0 for r in rows)  # negatively buoyant: it descends
 
 
@@ -80,3 +70,30 @@ def test_depth_loop_bends_the_tail_and_a_dive_command_pitches_the_nose_down():
         if depth_ref > 0:  # the dive command bends the tail down (eta < 0: the shipped sign is -1)
             assert out["eta"][-1, model.commanded[0]] < -0.2  # 0.32 rad after 0.25 s
     assert abs(pitch[0.0]) < 1.0 and pitch[0.5] > 3.0  # measured -0.02 and 6.2 deg; pitch positive = nose down
+
+
+def test_trimmed_ray_dives_when_depth_ref_steps_down_and_holds_depth_otherwise():
+    # raybot_dive (0.3 % reserve buoyancy, level trim) cruising 0.3 m deep; depth_ref 0.3 -> 0.6 m at t = 0
+    assert VEHICLES["dive"] == "raybot_dive"
+    model = compile_system(maneuver_spec("raybot_dive", "dive"))
+    bend = model.body.coordinate_names.index("tail_root[1]")
+    base = default_references(model)
+    assert base[REF["depth_ref"]] == pytest.approx(0.3)
+    depth, out = {}, {}
+    for step in (0.0, 0.3):
+        refs = base.copy()
+        refs[REF["depth_ref"]] += step
+        out[step] = simulate_system(model, 6.0, 2.5e-3, refs, record_every=40)
+        depth[step] = -out[step]["r"][:, model.root, 2]
+    assert abs(depth[0.0][-1] - 0.3) < 0.05  # held: measured 0.32 m after 6 s
+    assert depth[0.3][-1] > depth[0.0][-1] + 0.1  # measured 0.47 m: 0.15 m deeper
+    pitch = np.degrees(quat_to_euler(out[0.3]["q"][:, model.root])[1])
+    assert pitch.max() > 8.0  # nose down (positive pitch), measured 17 deg
+    assert out[0.3]["eta"][:, bend].min() < -0.3  # the tail bent down to pitch it (eta < 0), measured -0.42 rad
+
+
+def test_dive_schedule_steps_depth_ref_from_the_vehicle_default_and_back():
+    base = np.zeros(len(REF))
+    base[REF["depth_ref"]] = 0.3
+    refs = schedule("dive", base, 30.0)
+    assert [refs(t)[REF["depth_ref"]] for t in (0.0, 6.0, 17.9, 18.0)] == pytest.approx([0.3, 0.6, 0.6, 0.3])

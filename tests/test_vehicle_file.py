@@ -39,7 +39,8 @@ def world_point(spec, body, anchor):
 # ---- shipped examples ---------------------------------------------------------------------------
 
 def test_shipped_names():
-    assert vehicle_names() == ["chain3", "double_pendulum", "fourbar", "pendulum", "raybot_full", "raybot_tail"]
+    assert vehicle_names() == ["chain3", "double_pendulum", "fourbar", "pendulum", "raybot_dive", "raybot_full",
+                              "raybot_tail"]
 
 
 @pytest.mark.parametrize("name", vehicle_names())

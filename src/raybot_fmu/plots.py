@@ -60,11 +60,16 @@ def plot_tailbeat_sweep(table: np.ndarray, path: Path, vehicle: str) -> Path:
 
 
 def plot_glide(table: np.ndarray, path: Path, vehicle: str) -> Path:
-    """Seed Fig. 5C: speed along the glide path vs glide angle, one point per ballast trim."""
-    x_b, gamma, speed, pitch = table.T
-    order = np.argsort(gamma)
+    """Seed Fig. 5C: speed along the glide path vs glide angle, one point per ballast trim (hollow: not steady)."""
+    x_b, gamma, speed, pitch, steady = table.T
+    steady = steady > 0
+    order = np.argsort(gamma[steady])
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(gamma[order], speed[order] * 100, "o-", color="tab:blue")
+    ax.plot(gamma[steady][order], speed[steady][order] * 100, "o-", color="tab:blue", label="steady glide")
+    if not steady.all():
+        ax.plot(gamma[~steady], speed[~steady] * 100, "o", mfc="none", color="tab:red",
+                label="not steady within the run")
+    ax.legend(loc="upper right", fontsize="small")
     for g, u, x in zip(gamma, speed, x_b):
         ax.annotate(f"x_b {x * 100:+.0f} cm", (g, u * 100), textcoords="offset points", xytext=(4, 4), fontsize=8)
     ax.set_xlabel("glide angle below horizontal [deg]")

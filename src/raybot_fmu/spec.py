@@ -113,6 +113,19 @@ class JointSpec:
 
 
 @dataclass(frozen=True)
+class PayloadSpec:
+    """A point mass carried inside `body` (default: the root body) at `position` (m, that body's frame).
+
+    It adds mass and moves the body's CG and inertia (`with_payloads`); it displaces no water.
+    """
+
+    name: str
+    mass: float
+    position: np.ndarray
+    body: str | None = None
+
+
+@dataclass(frozen=True)
 class InitialSpec:
     """Initial pose and body-frame velocity of the root body (ignored when attached to world)."""
 

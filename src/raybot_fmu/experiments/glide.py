@@ -1,10 +1,13 @@
 """Seed Fig. 5: passive glides of a negatively buoyant (ballasted) ray, glide angle vs speed.
 
-A point ballast of mass m_b is added to the central body at x_b (body frame); the tail is still
-(tailbeat amplitude 0). Moving the ballast changes the trim, hence the attack angle of the disc and
-the glide. From rest at depth the vehicle settles into a steady glide; over the last `window`
-seconds we measure the glide angle gamma = atan2(-w_z, |w_xy|) of the central body's inertial
-velocity (positive = descending) and the speed along the path |v|.
+A point ballast of mass m_b is added to the central (root) body at x_b (body frame; `with_payloads`, as a
+vehicle file's [[payload]]); the tail is still (tailbeat amplitude 0). Moving the ballast changes the
+trim, hence the attack angle of the disc and the glide. From rest at depth the vehicle settles into a
+steady glide; over the last `window` seconds we measure the glide angle gamma = atan2(-w_z, |w_xy|) of the
+central body's inertial velocity (positive = descending) and the speed along the path |v|. A glide is
+`steady` when the path speed's linear trend over the window changes it by less than STEADY_TOLERANCE: a
+trim too nose-heavy for the disc's centre of pressure to balance does not glide, it keeps pitching over
+and speeding up.
 """
 
 from __future__ import annotations
@@ -15,32 +18,18 @@ from pathlib import Path
 import numpy as np
 
 from ..controller import REFERENCE_NAMES
-from ..spatial import quat_to_R, skew
+from ..spatial import quat_to_R
 from ..system import compile_system, default_references, simulate_system
-from ..vehicle import load_vehicle, validate_vehicle
+from ..vehicle import PayloadSpec, load_vehicle, with_payloads
 from .runner import run_points, write_rows
 
-COLUMNS = ("ballast_x_m", "glide_angle_deg", "glide_speed_m_s", "pitch_deg")
-
-
-def ballasted(spec, mass: float, position) -> object:
-    """The vehicle with a point mass added to its root body: new mass, CG and inertia about the new CG
-    (parallel axes: I_G' = I_G + m S(d)^T S(d) + m_b S(d_b)^T S(d_b), d and d_b from the new CG)."""
-    i = spec.body_index(spec.root) if spec.root else 0
-    body = spec.bodies[i]
-    p = np.asarray(position, dtype=float)
-    m_total = body.mass + mass
-    cg = (body.mass * body.center_of_gravity + mass * p) / m_total
-    d, d_b = body.center_of_gravity - cg, p - cg
-    inertia = body.inertia + body.mass * skew(d).T @ skew(d) + mass * skew(d_b).T @ skew(d_b)
-    bodies = list(spec.bodies)
-    bodies[i] = dataclasses.replace(body, mass=m_total, center_of_gravity=cg, inertia=inertia)
-    return validate_vehicle(dataclasses.replace(spec, bodies=tuple(bodies)))
+COLUMNS = ("ballast_x_m", "glide_angle_deg", "glide_speed_m_s", "pitch_deg", "steady")
+STEADY_TOLERANCE = 0.05  # relative change of the path speed over the window
 
 
 def _point(args) -> dict:
     vehicle, ballast_mass, x_b, depth, duration, window, dt = args
-    spec = ballasted(load_vehicle(vehicle), ballast_mass, (x_b, 0.0, 0.0))
+    spec = with_payloads(load_vehicle(vehicle), [PayloadSpec("ballast", ballast_mass, np.array([x_b, 0.0, 0.0]))])
     spec = dataclasses.replace(spec, initial=dataclasses.replace(spec.initial, position=np.array([0.0, 0.0, -depth])))
     model = compile_system(spec)
     refs = default_references(model)
@@ -50,13 +39,16 @@ def _point(args) -> dict:
     t = out["time"]
     keep = t >= t[-1] - window
     R = quat_to_R(out["q"][keep, model.root])
-    v_inertial = np.einsum("kij,kj->ki", R, out["nu"][keep, model.root, :3]).mean(axis=0)
+    v_path = np.einsum("kij,kj->ki", R, out["nu"][keep, model.root, :3])
+    v_inertial, speed = v_path.mean(axis=0), np.linalg.norm(v_path, axis=1)
+    trend = np.polyfit(t[keep], speed, 1)[0] * window
     pitch = -np.degrees(np.arcsin(np.clip(R[:, 2, 0], -1, 1))).mean()
     if not np.all(np.isfinite(out["r"])):
         raise FloatingPointError(f"{vehicle}: the glide with ballast at x = {x_b} m diverged")
     return {"ballast_x_m": x_b, "glide_angle_deg": float(np.degrees(np.arctan2(-v_inertial[2],
                                                                                 np.linalg.norm(v_inertial[:2])))),
-            "glide_speed_m_s": float(np.linalg.norm(v_inertial)), "pitch_deg": float(pitch)}
+            "glide_speed_m_s": float(np.linalg.norm(v_inertial)), "pitch_deg": float(pitch),
+            "steady": int(abs(trend) < STEADY_TOLERANCE * speed.mean())}
 
 
 def sweep_glide(vehicle, positions, ballast_mass: float = 0.6, depth: float = 3.0, duration: float = 10.0,

@@ -1,10 +1,13 @@
 """Seed Fig. 11: 6-DOF manoeuvres of the full ray — straight swim, turn, dive and surface.
 
-Each manoeuvre is the vehicle file's controller driven by a reference schedule:
+Each manoeuvre is a vehicle file's controller driven by a reference schedule:
   straight — the default tailbeat, heading held;
   turn     — a tail bias step (bias_ref) at t_turn: the yaw rate follows the bias;
-  dive     — the depth loop on (the tail bend), depth_ref steps down at t_dive and back to the surface at
-             t_surface.
+  dive     — the depth loop on (the tail bend): depth_ref steps from the vehicle's default depth down by
+             `depth_step` at t_dive and back at t_surface.
+Without a vehicle given, each manoeuvre runs on its own vehicle (VEHICLES): the floating raybot_full swims
+and turns; it cannot dive (3.6 % reserve buoyancy against ~1 N of disc lift at its speed,
+docs/validation.md), so the dive runs on raybot_dive, the same ray trimmed near neutral (docs/raybot.md).
 """
 
 from __future__ import annotations
@@ -21,10 +24,12 @@ from ..vehicle import load_vehicle
 from .runner import run_points
 
 MANEUVERS = ("straight", "turn", "dive")
+VEHICLES = {"straight": "raybot_full", "turn": "raybot_full", "dive": "raybot_dive"}
 REF = {name: i for i, name in enumerate(REFERENCE_NAMES)}
 
 
 def maneuver_spec(vehicle, name: str):
+    """The vehicle of a manoeuvre; for the dive with its depth loop switched on."""
     spec = load_vehicle(vehicle)
     if name == "dive":
         c = spec.controller
@@ -33,14 +38,15 @@ def maneuver_spec(vehicle, name: str):
     return spec
 
 
-def schedule(name: str, base: np.ndarray, duration: float, bias: float = 0.2, depth: float = 0.5):
-    """references(t) of a manoeuvre, from the vehicle's default references `base`."""
+def schedule(name: str, base: np.ndarray, duration: float, bias: float = 0.2, depth_step: float = 0.3):
+    """references(t) of a manoeuvre, from the vehicle's default references `base`: the turn's bias step at
+    0.3 duration; the dive's depth_ref = default + depth_step over [0.2, 0.6) duration."""
     def refs(t: float) -> np.ndarray:
         r = base.copy()
         if name == "turn" and t >= 0.3 * duration:
             r[REF["bias_ref"]] = bias
-        if name == "dive":
-            r[REF["depth_ref"]] = depth if 0.2 * duration <= t < 0.6 * duration else 0.0
+        if name == "dive" and 0.2 * duration <= t < 0.6 * duration:
+            r[REF["depth_ref"]] = base[REF["depth_ref"]] + depth_step
         return r
     return refs
 
@@ -51,16 +57,18 @@ def _run(args):
     out = simulate_system(model, duration, dt, schedule(name, default_references(model), duration),
                           record_every=max(1, int(round(0.02 / (dt or model.body.time_step)))))
     roll, pitch, yaw = quat_to_euler(out["q"][:, model.root])
-    return {"name": name, "time": out["time"], "position": out["r"][:, model.root],
+    return {"name": name, "vehicle": str(vehicle), "time": out["time"], "position": out["r"][:, model.root],
             "rpy": np.degrees(np.column_stack([roll, pitch, np.unwrap(yaw)])), "eta": out["eta"],
             "coordinates": model.body.coordinate_names}
 
 
-def run_maneuvers(vehicle, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None):
-    return run_points(_run, [(vehicle, n, duration, dt) for n in names], jobs, label="manoeuvres")
+def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None):
+    """One run per manoeuvre, on `vehicle` or (None) on each manoeuvre's own vehicle, VEHICLES."""
+    points = [(VEHICLES[n] if vehicle is None else vehicle, n, duration, dt) for n in names]
+    return run_points(_run, points, jobs, label="manoeuvres")
 
 
-def write_maneuvers(results, out_dir: Path, vehicle: str) -> list[Path]:
+def write_maneuvers(results, out_dir: Path) -> list[Path]:
     """Per manoeuvre: DIR/maneuver_<name>.csv (time, x, y, z, roll, pitch, yaw, joint coordinates) and .png."""
     from ..plots import plot_maneuver
 
@@ -71,5 +79,5 @@ def write_maneuvers(results, out_dir: Path, vehicle: str) -> list[Path]:
         header = ["time", "x", "y", "z", "roll_deg", "pitch_deg", "yaw_deg"] + [f"{c}.angle" for c in res["coordinates"]]
         table = np.column_stack([res["time"], res["position"], res["rpy"], res["eta"]])
         np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.6g")
-        written += [csv, plot_maneuver(res, out_dir / f"maneuver_{res['name']}.png", vehicle)]
+        written += [csv, plot_maneuver(res, out_dir / f"maneuver_{res['name']}.png", Path(res["vehicle"]).stem)]
     return written

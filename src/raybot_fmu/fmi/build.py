@@ -7,8 +7,11 @@ silently get the first one's class). The FMU imports raybot_fmu from the host Py
 docs/fmi.md for why it does not bundle it) and refuses to instantiate if the host declares
 different ports than the FMU was built with.
 
-Cache: <cache>/<key>/ holds the FMUs and <vehicle>.ssp; the key hashes the vehicle file's
-content, the component list, the extra files, the versions of raybot_fmu and pythonfmu and the
+A derived vehicle file (`base = ...`) is carried as written: its base must be a shipped vehicle, which
+the FMU finds in the host's raybot_fmu (a base given by path would not be in the FMU; refused).
+
+Cache: <cache>/<key>/ holds the FMUs and <vehicle>.ssp; the key hashes the content of the vehicle
+file and of every base it derives from, the component list, the extra files, the versions of raybot_fmu and pythonfmu and the
 raybot_fmu sources (so an edited editable install rebuilds). <cache> is $RAYBOT_FMU_CACHE, else
 $XDG_CACHE_HOME/raybot_fmu, else ~/.cache/raybot_fmu.
 """
@@ -28,6 +31,9 @@ from pythonfmu.builder import FmuBuilder
 
 import raybot_fmu
 
+from ..errors import VehicleFileError
+from ..vehicle.loader import vehicle_sources
+from ..vehicle.validate import TOP
 from .component import ComponentSpec
 from .ports import fingerprint, markdown_table
 from .ssp import Element, ssp_documents, write_ssp
@@ -63,10 +69,21 @@ def source_digest() -> str:
     return h.hexdigest()
 
 
+def vehicle_content(vehicle: Path) -> list[str]:
+    """The texts of the vehicle file and of its bases; a base that is not a shipped vehicle is refused."""
+    sources = vehicle_sources(Path(vehicle))
+    for source, _, shipped in sources[1:]:
+        if not shipped:
+            raise VehicleFileError(str(vehicle), TOP, "base",
+                                   f"an FMU carries only the vehicle file itself, so its base must be a shipped "
+                                   f"vehicle, not the file {source}")
+    return [text for _, text, _ in sources]
+
+
 def cache_key(vehicle: Path, components: Sequence[ComponentSpec], extra_files: Sequence[Path] = (),
               *settings: object) -> str:
     h = hashlib.sha256()
-    for part in (raybot_fmu.__version__, pythonfmu.__version__, source_digest(), Path(vehicle).read_bytes(),
+    for part in (raybot_fmu.__version__, pythonfmu.__version__, source_digest(), *vehicle_content(vehicle),
                  *map(repr, components), *(Path(f).read_bytes() for f in extra_files), *map(repr, settings)):
         h.update(part if isinstance(part, bytes) else str(part).encode())
         h.update(b"\0")

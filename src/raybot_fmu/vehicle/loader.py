@@ -2,7 +2,9 @@
 
 `load_vehicle` takes a path to a .toml file or the name of a shipped vehicle; shipped vehicles are
 the .toml files in the package folders of SEARCH_PATH. The loader checks the form of every key
-(type, shape, required, unknown) with `Table`; `validate_vehicle` then checks the values.
+(type, shape, required, unknown) with `Table`; `validate_vehicle` then checks the values and
+`with_payloads` folds the [[payload]] point masses into their bodies. A file with `base = "..."` is a
+derived vehicle: its document is merged onto its base's (DERIVED_KEYS) before any of this.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ from ..controller.params import parse_controller
 from ..hydro.params import parse_body_hydro, parse_environment
 from ..spatial import IDENTITY_QUAT, quat_from_euler
 from ..tables import Table
-from ..spec import WORLD, BodySpec, InitialSpec, JointSpec, Shape, SolverSpec, VehicleSpec
-from .validate import TOP, WORLD_INITIAL, body_section, check_shape, joint_section, validate_vehicle
+from ..spec import WORLD, BodySpec, InitialSpec, JointSpec, PayloadSpec, Shape, SolverSpec, VehicleSpec
+from .validate import (TOP, WORLD_INITIAL, body_section, check_shape, joint_section, payload_section,
+                       validate_vehicle, with_payloads)
 
 # (package, folder) pairs searched, in order, for shipped vehicles "<name>.toml"
 SEARCH_PATH: tuple[tuple[str, str], ...] = (("raybot_fmu.vehicle", "examples"), ("raybot_fmu", "vehicles"))
@@ -70,18 +73,39 @@ def vehicle_names() -> list[str]:
 
 def load_vehicle(name_or_path: str | os.PathLike) -> VehicleSpec:
     """Load, check and complete a vehicle: a shipped name ("pendulum") or a path to a .toml file."""
+    return _spec(*_document(name_or_path, ()))
+
+
+def vehicle_sources(name_or_path: str | os.PathLike) -> list[tuple[str, str, bool]]:
+    """(source, text, shipped) of a vehicle file and of each base it derives from, in reading order: all the
+    content a vehicle depends on (an FMU build hashes it). The vehicle is loaded, so errors are reported."""
+    read: list[tuple[str, str, bool]] = []
+    _spec(*_document(name_or_path, (), read=read))
+    return read
+
+
+def _locate(name_or_path: str | os.PathLike, relative_to: Path | None = None) -> tuple[Any, str, str]:
+    """(resource, source, stem) of a shipped name or a path (a relative path from `relative_to`)."""
     shipped = _shipped()
     if isinstance(name_or_path, str) and name_or_path in shipped:
-        resource = shipped[name_or_path]
-        source, stem = str(resource), name_or_path
-    else:
-        resource = Path(name_or_path)
-        source, stem = str(resource), resource.stem
+        return shipped[name_or_path], str(shipped[name_or_path]), name_or_path
+    path = Path(name_or_path)
+    if relative_to is not None and not path.is_absolute():
+        path = relative_to / path
+    return path, str(path), path.stem
+
+
+def _document(name_or_path: str | os.PathLike, chain: tuple[str, ...],
+              relative_to: Path | None = None, read: list | None = None) -> tuple[dict, str, str]:
+    """The TOML document of a vehicle file as (data, source, stem), a derived file merged onto its base
+    (`chain`: the sources of the derived files that lead here, to refuse a cycle; `read` collects
+    (source, text, shipped) of every file read)."""
+    resource, source, stem = _locate(name_or_path, relative_to)
     try:
         text = resource.read_text(encoding="utf-8")
     except FileNotFoundError:
         message = "no such file" if Path(source).suffix else (
-            f"neither a file nor a shipped vehicle; shipped vehicles are: {', '.join(sorted(shipped))}")
+            f"neither a file nor a shipped vehicle; shipped vehicles are: {', '.join(vehicle_names())}")
         raise VehicleFileError(source, "file", None, message) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise VehicleFileError(source, "file", None, f"cannot be read: {exc}") from None
@@ -89,11 +113,76 @@ def load_vehicle(name_or_path: str | os.PathLike) -> VehicleSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VehicleFileError(source, "file", None, f"TOML syntax error: {exc}") from None
-    return validate_vehicle(_vehicle(data, source, stem))
+    if read is not None:
+        read.append((source, text, isinstance(name_or_path, str) and name_or_path in _shipped()))
+    if "base" in data:
+        data = _derive(data, source, chain, read)
+    return data, source, stem
 
 
-def _vehicle(data: dict, source: str, stem: str) -> VehicleSpec:
-    """The VehicleSpec a parsed TOML document declares (forms checked here, values by validate)."""
+def _spec(data: dict, source: str, stem: str) -> VehicleSpec:
+    spec, payloads = _vehicle(data, source, stem)
+    return with_payloads(spec, payloads)
+
+
+# ---- Derived vehicle files: base = "<shipped name or path>" -------------------------------------
+# What a derived file may set; everything else (bodies, joints, hydro, actuator, solver, gravity, ...)
+# is its base's. [initial] and [controller] merge key by key (sub-tables recursively), payloads add up.
+DERIVED_KEYS = ("base", "vehicle", "initial", "controller", "payload")
+DERIVED_VEHICLE_KEYS = ("name", "description")  # not inherited: they default as in any file
+ORIENTATION_KEYS = ("orientation", "euler_deg")  # alternatives: setting one replaces both
+
+
+def _derive(data: dict, source: str, chain: tuple[str, ...], read: list | None = None) -> dict:
+    """The document of the derived file `data` merged onto its base's (the base loaded and checked first)."""
+    top = Table(data, source, TOP)
+    base = top.get_str("base")
+    allowed = ", ".join(DERIVED_KEYS)
+    for key in data:
+        if key not in DERIVED_KEYS:
+            raise top.error(key, f"a derived vehicle (base = '{base}') takes its {key} from the base; "
+                                 f"it may set only: {allowed}")
+    head = Table(data.get("vehicle", {}), source, "vehicle")
+    for key in head.data:
+        if key not in DERIVED_VEHICLE_KEYS:
+            raise head.error(key, f"a derived vehicle (base = '{base}') takes this key from the base; "
+                                  f"it may set only: {', '.join(DERIVED_VEHICLE_KEYS)}")
+    chain += (str(Path(source).resolve()),)
+    resource, base_source, _ = _locate(base, Path(source).parent)
+    if not resource.is_file():
+        raise top.error("base", f"'{base}' is neither a shipped vehicle ({', '.join(vehicle_names())}) "
+                                f"nor a file ({base_source})")
+    if str(Path(base_source).resolve()) in chain:
+        raise top.error("base", f"the base files form a cycle: {' -> '.join([*chain, str(Path(base_source).resolve())])}")
+    base_data, base_source, base_stem = _document(base, chain, Path(source).parent, read)
+    _spec(base_data, base_source, base_stem)  # the base must be a valid vehicle on its own
+    merged = {k: v for k, v in base_data.items() if k != "payload"}
+    merged["vehicle"] = {k: v for k, v in base_data.get("vehicle", {}).items() if k not in DERIVED_VEHICLE_KEYS}
+    merged["vehicle"].update(head.data)
+    for key in ("initial", "controller"):
+        if key in data:
+            override = Table(data[key], source, key).data
+            if key == "initial" and any(k in override for k in ORIENTATION_KEYS):
+                merged[key] = {k: v for k, v in base_data.get(key, {}).items() if k not in ORIENTATION_KEYS}
+            merged[key] = _merge(merged.get(key, {}), override)
+    payloads = top.get_raw("payload", [])
+    if not isinstance(payloads, list):
+        raise top.error("payload", "must be an array of tables, written [[payload]]")
+    merged["payload"] = base_data.get("payload", []) + payloads
+    return merged
+
+
+def _merge(base: dict, override: dict) -> dict:
+    """`base` with the keys of `override` replaced; tables present in both merge recursively."""
+    merged = dict(base)
+    for key, value in override.items():
+        both_tables = isinstance(value, dict) and isinstance(base.get(key), dict)
+        merged[key] = _merge(base[key], value) if both_tables else value
+    return merged
+
+
+def _vehicle(data: dict, source: str, stem: str) -> tuple[VehicleSpec, tuple[PayloadSpec, ...]]:
+    """The VehicleSpec and payloads a parsed TOML document declares (forms checked here, values by validate)."""
     top = Table(data, source, TOP)
     head = Table(top.get_raw("vehicle", {}), source, "vehicle")
     name = head.get_str("name", stem)
@@ -109,9 +198,10 @@ def _vehicle(data: dict, source: str, stem: str) -> VehicleSpec:
     if top.has("initial") and any(j.parent == WORLD for j in joints):
         raise VehicleFileError(source, "initial", None, WORLD_INITIAL)
     extensions = _sections(top, VEHICLE_SECTIONS, "", bodies, joints)
+    payloads = tuple(_payload(t) for t in _table_list(top, "payload"))
     top.finish()
     return VehicleSpec(name=name, description=description, gravity=gravity, root=root, bodies=bodies,
-                       joints=joints, initial=initial, solver=solver, source=source, **extensions)
+                       joints=joints, initial=initial, solver=solver, source=source, **extensions), payloads
 
 
 def _table_list(top: Table, key: str) -> list[Table]:
@@ -169,6 +259,15 @@ def _joint(t: Table) -> JointSpec:
                       limits=t.get_array("limits", (2,)) if t.has("limits") else None, **optional)
     t.finish()
     return joint
+
+
+def _payload(t: Table) -> PayloadSpec:
+    name = t.get_str("name")
+    t.section = payload_section(name)
+    payload = PayloadSpec(name=name, mass=t.get_float("mass"), position=t.get_array("position", (3,)),
+                          body=t.get_str("body") if t.has("body") else None)
+    t.finish()
+    return payload
 
 
 def _initial(t: Table) -> InitialSpec:

@@ -5,6 +5,7 @@ other values, converts arrays to float numpy arrays, normalizes axes and quatern
 the completed spec. A problem raises VehicleFileError(spec.source, section, key, message), with the
 sections named as in the file: "vehicle", "initial", "solver", "body 'NAME'", "body 'NAME'.shape",
 "joint 'NAME'" ("body #N" / "joint #N", counted from 1, while the name itself is unusable).
+`with_payloads(spec, payloads)` folds point masses ("payload 'NAME'") into their bodies.
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ import numpy as np
 from ..errors import VehicleFileError
 from ..hydro.added_mass import estimate_added_mass
 from ..hydro.params import DEFAULT_DENSITY, body_hydro_error, complete_body_hydro
-from ..spatial import quat_to_R
+from ..spatial import quat_to_R, skew
 from ..tables import check_array, check_float
 from ..spec import (JOINT_DOFS, JOINT_KINDS, SHAPE_KINDS, SOLVER_METHODS, WORLD, BodySpec,
-                   InitialSpec, JointSpec, Shape, SolverSpec, VehicleSpec)
+                   InitialSpec, JointSpec, PayloadSpec, Shape, SolverSpec, VehicleSpec)
 
 # the dimensions each shape kind takes (see spec.Shape)
 SHAPE_DIMENSIONS = {"box": ("lx", "ly", "lz"), "ellipsoid": ("a", "b", "c"), "sphere": ("radius",),
@@ -43,6 +44,10 @@ def body_section(name) -> str:
 
 def joint_section(name) -> str:
     return f"joint '{name}'"
+
+
+def payload_section(name) -> str:
+    return f"payload '{name}'"
 
 
 def validate_vehicle(spec: VehicleSpec) -> VehicleSpec:
@@ -311,3 +316,34 @@ def _solver(solver: SolverSpec, src) -> SolverSpec:
                    position_tolerance=check_float(solver.position_tolerance, err, "position_tolerance", positive=True),
                    velocity_tolerance=check_float(solver.velocity_tolerance, err, "velocity_tolerance", positive=True),
                    time_step=check_float(solver.time_step, err, "time_step", positive=True))
+
+
+def fold_point_mass(body: BodySpec, mass: float, position) -> BodySpec:
+    """`body` carrying a point mass m_p at p (body frame): m' = m + m_p, c' = (m c + m_p p) / m', and about c'
+    (parallel axes) I' = I + m S(c - c')^T S(c - c') + m_p S(p - c')^T S(p - c'), S(.) the skew matrix."""
+    p = np.asarray(position, dtype=float)
+    total = body.mass + mass
+    cg = (body.mass * body.center_of_gravity + mass * p) / total
+    d, d_p = body.center_of_gravity - cg, p - cg
+    inertia = body.inertia + body.mass * skew(d).T @ skew(d) + mass * skew(d_p).T @ skew(d_p)
+    return replace(body, mass=total, center_of_gravity=cg, inertia=inertia)
+
+
+def with_payloads(spec: VehicleSpec, payloads) -> VehicleSpec:
+    """The validated vehicle with each PayloadSpec folded into its body (fold_point_mass); volume, CB and
+    hydrodynamics unchanged. Bad payloads raise VehicleFileError in section "payload 'NAME'"."""
+    spec = validate_vehicle(spec)
+    if not payloads:  # validated once only: a second pass would re-symmetrize estimated added masses (1 ulp)
+        return spec
+    src = spec.source
+    _refuse_duplicates([_name(p.name, "payload", i, src) for i, p in enumerate(payloads)], "payload",
+                       payload_section, src)
+    bodies = {b.name: b for b in spec.bodies}
+    for p in payloads:
+        err = partial(VehicleFileError, src, payload_section(p.name))
+        body = spec.root if p.body is None else p.body
+        if body not in bodies:
+            raise err("body", f"unknown body {body!r} (bodies: {_names(spec.bodies)})")
+        mass = check_float(p.mass, err, "mass", positive=True)
+        bodies[body] = fold_point_mass(bodies[body], mass, check_array(p.position, (3,), err, "position"))
+    return validate_vehicle(replace(spec, bodies=tuple(bodies[b.name] for b in spec.bodies)))
