@@ -78,9 +78,10 @@ def load_vehicle(name_or_path: str | os.PathLike) -> VehicleSpec:
 
 def vehicle_sources(name_or_path: str | os.PathLike) -> list[tuple[str, str, bool]]:
     """(source, text, shipped) of a vehicle file and of each base it derives from, in reading order: all the
-    content a vehicle depends on (an FMU build hashes it). The vehicle is loaded, so errors are reported."""
+    content a vehicle depends on (an FMU build hashes it). The files are read and merged (a base is checked
+    as a vehicle), the file itself is not: the FMI layer also builds FMUs of files that are not vehicles."""
     read: list[tuple[str, str, bool]] = []
-    _spec(*_document(name_or_path, (), read=read))
+    _document(name_or_path, (), read=read)
     return read
 
 
