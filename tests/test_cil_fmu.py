@@ -11,6 +11,7 @@ from raybot_fmu.cil import Scenario, Thresholds
 from raybot_fmu.cil.pytest_plugin import cil_cache, cil_run  # noqa: F401  (the plugin's fixtures)
 from raybot_fmu.cil.runner import run_suite
 from raybot_fmu.cli import main
+from raybot_fmu.components import vehicle_file
 from raybot_fmu.control import ContractError
 
 VEHICLE = "raybot_tail"
@@ -47,3 +48,13 @@ def test_casadi_controller_in_the_loop(built, cil_run):
     c = result.series["command"]
     assert np.all(np.isfinite(c)) and np.ptp(c) > 0.05  # the tail beats: the Function runs inside the FMU
     assert result.metrics["violations"] == 0.0
+
+
+def test_build_with_controller_refuses_a_vehicle_without_identified_model_before_writing(tmp_path, capsys):
+    source = vehicle_file(VEHICLE)[0]
+    text = source.read_text().replace(f'name = "{VEHICLE}"', 'name = "raybot_unidentified"', 1)
+    (tmp_path / "raybot_unidentified.toml").write_text(text)
+    out = tmp_path / "o"
+    assert main(["build", str(tmp_path / "raybot_unidentified.toml"), "--controller", "--out", str(out)]) == 2
+    assert "no identified averaged model for vehicle 'raybot_unidentified'" in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())  # refused before any FMU was written

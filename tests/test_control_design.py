@@ -59,8 +59,9 @@ def test_linearization_is_the_analytic_jacobian_at_trim(model):
     assert np.allclose(np.array(reduced.dynamics(model)([u0, 0, 0], [f0, b0])).ravel(), 0.0, atol=1e-14)
     A, B = reduced.linearize(model, u0)
     a, d, A_ = model.thrust_gain, model.drag_coefficient, model.amplitude
-    expected_A = [[-2 * d * u0, 0, 0], [0, -model.yaw_damping * u0, -model.heading_stiffness * u0 ** 2], [0, 1, 0]]
-    expected_B = [[2 * a * f0 * A_ ** 2, 0], [0, model.yaw_gain * u0 ** 2], [0, 0]]
+    tau = model.yaw_time_constant
+    expected_A = [[-2 * d * u0, 0, 0], [0, -1 / tau, -model.heading_stiffness * u0 / tau], [0, 1, 0]]
+    expected_B = [[2 * a * f0 * A_ ** 2, 0], [0, model.yaw_gain * u0 / tau], [0, 0]]
     assert np.allclose(A, expected_A, rtol=1e-12, atol=1e-15) and np.allclose(B, expected_B, rtol=1e-12, atol=1e-15)
 
 
@@ -73,16 +74,19 @@ def test_least_squares_recovers_the_coefficients_of_averaged_model_data(model):
         x = reduced.simulate(m, [0.01, 0.0, 0.0], np.tile([f, 0.0], (2000, 1)), dt)
         t = np.arange(x.shape[0]) * dt
         surge.append((f, A, {"u": x[:, 0], "u_dot": np.gradient(x[:, 0], t)}))
-    for b in (-0.3, 0.2):
-        x = reduced.simulate(model, [0.05, 0.0, 0.0], np.tile([1.5, b], (2000, 1)), dt)
+    for b, u0 in ((-0.3, 0.1), (0.2, 0.2)):  # bias steps at cruise, as the identification runs them
+        f0 = model.trim(u0)[0]
+        bias = np.where(np.arange(1000) * dt >= 1.0, b, 0.0)
+        x = reduced.simulate(model, [u0, 0.0, 0.0], np.column_stack([np.full(1000, f0), bias]), dt)[:-1]
         t = np.arange(x.shape[0]) * dt
-        yaw.append((b, {"u": x[:, 0], "r": x[:, 1], "psi": x[:, 2], "r_dot": np.gradient(x[:, 1], t)}))
+        yaw.append({"t": t, "u": x[:, 0], "r": x[:, 1], "psi": x[:, 2], "b": bias, "r_dot": np.gradient(x[:, 1], t)})
     fitted, stats = identify.fit_surge(surge)
     assert fitted["thrust_gain"] == pytest.approx(model.thrust_gain, rel=1e-3)
     assert fitted["drag_coefficient"] == pytest.approx(model.drag_coefficient, rel=1e-3)
-    fitted, stats = identify.fit_yaw(yaw)
-    for key in ("yaw_gain", "bias_offset", "heading_stiffness", "yaw_damping"):
-        assert fitted[key] == pytest.approx(getattr(model, key), rel=2e-3), key
+    fitted, stats = identify.fit_yaw(yaw, tau_min=0.05)
+    for key in identify.YAW_KEYS:
+        assert fitted[key] == pytest.approx(getattr(model, key), rel=2e-3, abs=1e-5), key
+    assert stats["psi_r2"] > 0.999999
 
 
 def test_lqr_solves_the_riccati_equation_and_stabilizes_every_schedule_point(model):
@@ -138,3 +142,19 @@ def test_casadi_component_state_rollback(tmp_path):
     c.set_state(saved)
     again = [c.step((20 + k) * 1e-3, 1e-3, inputs) for k in range(20)]
     assert np.array_equal(first, again) and np.ptp(np.array(first)) > 0
+
+
+@pytest.mark.parametrize("kind", ["lqr", "mpc"])
+def test_filters_start_at_the_first_measurement_and_integrators_freeze_at_the_bound(kind):
+    """A cruising vehicle is not read as standing still on the first step; a speed beyond reach (the plan or law
+    at the frequency bound) does not wind up the speed integrator (state: phase, f_s, b_s, u_f, r_f, I_u, ...)."""
+    function = design(kind, VEHICLE)
+    q = quat_from_euler(0.0, 0.0, 0.0)
+    cruising = np.array([*q, -0.03, 0.12, 0.0, 0.0, 0.0])
+    s0 = np.zeros(function.size1_in(2))
+    _, s1 = function(cruising, [1.5, 0.3, 0.0, 0.12, 0.0, 0.5], s0, 0.01)
+    assert float(s1[3]) == pytest.approx(0.12, abs=1e-12)
+    s = s1
+    for _ in range(50):  # speed_ref 0.4 m/s is beyond the frequency limit: f stays at its bound
+        _, s = function(cruising, [1.5, 0.3, 0.0, 0.4, 0.0, 0.5], s, 0.01)
+    assert float(s[5]) == 0.0

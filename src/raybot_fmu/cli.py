@@ -51,43 +51,52 @@ def _run(args) -> int:
 
 
 def _build(args) -> int:
-    """Write the vehicle's FMUs and DIR/<vehicle>.ssp (from the build cache, built on demand)."""
+    """Write the vehicle's FMUs and DIR/<vehicle>.ssp (from the build cache, built on demand); with
+    --controller, the controller's Function is made (or checked) first, so a refusal writes nothing."""
+    import tempfile
     from .components import components_for, vehicle_file
     from .fmi.build import build_system
 
     path, spec = vehicle_file(args.vehicle)
-    t0 = time.perf_counter()
-    try:
-        ssp = build_system(path, args.out, components_for(spec), stop_time=args.stop_time, step_size=args.step_size)
-    except OSError as exc:  # an unwritable --out
-        print(f"raybot-fmu: error: {exc}", file=sys.stderr)
-        return 2
-    names = ", ".join(f"{c.model}.fmu" for c in components_for(spec))
-    print(f"{spec.name}: wrote {names} and {ssp.name} to {args.out} in {time.perf_counter() - t0:.2f} s")
-    if args.controller is not None:
-        casadi_ssp = _build_casadi(path, spec, args)
-        print(f"{spec.name}: wrote CasadiController.fmu and {casadi_ssp.name} to {args.out}")
+    with tempfile.TemporaryDirectory(prefix="raybot_casadi_") as tmp:
+        resource = None if args.controller is None else _casadi_resource(path, args.controller, Path(tmp))
+        t0 = time.perf_counter()
+        try:
+            ssp = build_system(path, args.out, components_for(spec), stop_time=args.stop_time,
+                               step_size=args.step_size)
+        except OSError as exc:  # an unwritable --out
+            print(f"raybot-fmu: error: {exc}", file=sys.stderr)
+            return 2
+        names = ", ".join(f"{c.model}.fmu" for c in components_for(spec))
+        print(f"{spec.name}: wrote {names} and {ssp.name} to {args.out} in {time.perf_counter() - t0:.2f} s")
+        if resource is not None:
+            casadi_ssp = _build_casadi(path, spec, args, resource)
+            print(f"{spec.name}: wrote CasadiController.fmu and {casadi_ssp.name} to {args.out}")
     return 0
 
 
-def _build_casadi(path: Path, spec, args) -> Path:
-    """The CasadiController.fmu of `--controller` (a .casadi file, or a shipped design's name) and
-    DIR/<vehicle>_casadi.ssp using it; the Function is checked against the contract first."""
-    import tempfile
-    from .components import CASADI_CONTROLLER, components_for
+def _casadi_resource(path: Path, controller: str, tmp: Path) -> Path:
+    """tmp/controller.casadi: the shipped design `controller` ("lqr" | "mpc") of the vehicle, or the given
+    .casadi file after its contract check (raises ContractError / ModelDataError before anything is built)."""
     from .control import controller_contract, load_function, write_design
     from .control.fmu import FUNCTION_FILE
+
+    resource = tmp / FUNCTION_FILE
+    if controller in ("lqr", "mpc"):
+        write_design(controller, path, resource)
+    else:
+        load_function(Path(controller), controller_contract(path))
+        resource.write_bytes(Path(controller).read_bytes())
+    return resource
+
+
+def _build_casadi(path: Path, spec, args, resource: Path) -> Path:
+    """CasadiController.fmu with the Function file `resource` and DIR/<vehicle>_casadi.ssp using it."""
+    from .components import CASADI_CONTROLLER, components_for
     from .fmi.build import build_system
 
-    with tempfile.TemporaryDirectory(prefix="raybot_casadi_") as tmp:
-        resource = Path(tmp) / FUNCTION_FILE
-        if args.controller in ("lqr", "mpc"):
-            write_design(args.controller, path, resource)
-        else:
-            load_function(Path(args.controller), controller_contract(path))  # refuse a misfit before building
-            resource.write_bytes(Path(args.controller).read_bytes())
-        return build_system(path, args.out, components_for(spec, CASADI_CONTROLLER), extra_files=[resource],
-                            stop_time=args.stop_time, step_size=args.step_size, name=f"{path.stem}_casadi")
+    return build_system(path, args.out, components_for(spec, CASADI_CONTROLLER), extra_files=[resource],
+                        stop_time=args.stop_time, step_size=args.step_size, name=f"{path.stem}_casadi")
 
 
 def _design(args) -> int:
@@ -242,7 +251,7 @@ def _maneuvers(args) -> int:
     from .experiments.maneuvers import run_maneuvers, write_maneuvers
 
     results = run_maneuvers(args.vehicle, args.duration, args.step_size, args.names, args.jobs)
-    for path in write_maneuvers(results, args.out, args.vehicle):
+    for path in write_maneuvers(results, args.out):
         print(f"wrote {path}")
     return 0
 
@@ -306,9 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     swim.add_argument("--progress", action="store_true", help="force the progress bar on")
     swim.set_defaults(handler=_swim)
 
-    def experiment(parent, name, help_text, handler, vehicle):
+    def experiment(parent, name, help_text, handler, vehicle, vehicle_help=None):
         p = parent.add_parser(name, help=help_text)
-        p.add_argument("--vehicle", default=vehicle, help=f"vehicle (default {vehicle})")
+        p.add_argument("--vehicle", default=vehicle, help=f"vehicle (default {vehicle_help or vehicle})")
         p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
         p.add_argument("--step-size", type=float, default=2e-3, help="time step [s] (default 0.002)")
         p.add_argument("--jobs", type=int, default=None, help="parallel processes (default: all cores)")
@@ -325,15 +334,16 @@ def build_parser() -> argparse.ArgumentParser:
     tail.add_argument("--window", type=float, default=5.0, help="averaging window at the end [s] (default 5)")
 
     glide = experiment(sub, "glide", "seed Fig. 5: passive glides of the ballasted ray", _glide, "raybot_full")
-    glide.add_argument("--ballast-x", type=_floats, default=[0.0, 0.05, 0.1, 0.15, 0.2],
+    glide.add_argument("--ballast-x", type=_floats, default=[0.0, 0.03, 0.06, 0.09],
                        help="ballast positions along body X [m], comma-separated")
     glide.add_argument("--ballast-mass", type=float, default=0.6, help="ballast [kg] (default 0.6)")
     glide.add_argument("--depth", type=float, default=3.0, help="start depth [m] (default 3)")
-    glide.add_argument("--duration", type=float, default=8.0, help="simulated time per glide [s] (default 8)")
-    glide.add_argument("--window", type=float, default=3.0, help="averaging window at the end [s] (default 3)")
+    glide.add_argument("--duration", type=float, default=24.0, help="simulated time per glide [s] (default 24)")
+    glide.add_argument("--window", type=float, default=4.0, help="averaging window at the end [s] (default 4)")
 
-    man = experiment(sub, "maneuvers", "seed Fig. 11: straight swim, turn, dive and surface", _maneuvers, "raybot_full")
-    man.add_argument("--duration", type=float, default=15.0, help="simulated time per manoeuvre [s] (default 15)")
+    man = experiment(sub, "maneuvers", "seed Fig. 11: straight swim, turn, dive and surface", _maneuvers, None,
+                     "raybot_full for straight and turn, raybot_dive for the dive")
+    man.add_argument("--duration", type=float, default=30.0, help="simulated time per manoeuvre [s] (default 30)")
     man.add_argument("--names", type=lambda s: s.split(","), default=["straight", "turn", "dive"],
                      help="comma-separated subset of straight,turn,dive")
 

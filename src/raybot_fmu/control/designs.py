@@ -4,9 +4,10 @@ Both are one CasADi Function of the controller contract (`contract.py`) with the
 
   estimate  yaw, pitch, roll from the quaternion (scale-free atan2 forms: a zero quaternion reads as
             identity); yaw rate psi_dot = (wy sin(roll) + wz cos(roll)) / cos(pitch); u and psi_dot
-            low-passed over tau_m (the beat's oscillation is not what the averaged model predicts);
+            low-passed over tau_m from the first measurement on (the beat's oscillation is not what the
+            averaged model predicts);
   error     x = (u_f - u_ref, r_f, wrap(psi - psi_ref), I_u, I_psi), I_u = int (u - u_ref) dt,
-            I_psi = int wrap(psi - psi_ref) dt (frozen while the input they act through saturates);
+            I_psi = int wrap(psi - psi_ref) dt (frozen while the input they act through is at a bound);
   law       (delta f, delta b) = -K(u_f) x (LQR) or the first move of the MPC plan;
             f = f_trim(u_ref) + delta f in [0, f_max], b = b_0 + bias_ref + delta b in [-b_max, b_max];
   beat      f low-passed over tau_c; b low-passed over tau_c with its rate clipped to the servo's spare
@@ -37,19 +38,19 @@ class Tuning:
     """Bryson-rule scales of the quadratic costs and the filter time constants of both designs."""
 
     speed_error: float = 0.02  # m/s
-    yaw_rate: float = 0.2  # rad/s
-    heading_error: float = 0.1  # rad
+    yaw_rate: float = 0.5  # rad/s
+    heading_error: float = 0.07  # rad
     speed_integral: float = 0.1  # m
-    heading_integral: float = 0.5  # rad s
+    heading_integral: float = 0.2  # rad s
     frequency: float = 0.5  # Hz
-    bias: float = 0.15  # rad
+    bias: float = 0.3  # rad (a 0.3 rad heading step needs b ~ 0.36 at the crab gain 0.83 rad/rad)
     measurement_time_constant: float = 0.3  # s, tau_m
     command_time_constant: float = 0.15  # s, tau_c
     schedule: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.25)  # m/s, LQR trim speeds
     design_speed: float = 0.15  # m/s, MPC trim speed
     mpc_period: float = 0.1  # s, Ts (re-planned every Ts, the plan's first move held in between)
     mpc_horizon: int = 20  # N steps
-    rate_weight: float = 1.0  # weight of (Delta v / v_scale)^2 between plan steps
+    rate_weight: float = 0.5  # weight of (Delta v / v_scale)^2 between plan steps
 
 
 def augmented(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
@@ -100,7 +101,7 @@ def _euler(q):
     return roll, pitch, yaw
 
 
-COMMON_STATE = 7  # phase, f_s, b_s, u_f, r_f, I_u, I_psi
+COMMON_STATE = 8  # phase, f_s, b_s, u_f, r_f, I_u, I_psi, started (0 before the first step, then 1)
 
 
 def controller_function(name: str, contract: Contract, model: AveragedModel, tuning: Tuning, law,
@@ -109,12 +110,13 @@ def controller_function(name: str, contract: Contract, model: AveragedModel, tun
     n_m, n_r, n_c = len(contract.measurements), len(contract.references), len(contract.commands)
     m, ref = ca.MX.sym("measurements", n_m), ca.MX.sym("references", n_r)
     s, dt = ca.MX.sym("state", COMMON_STATE + law_state), ca.MX.sym("dt")
-    phase, f_s, b_s, u_f, r_f, i_u, i_psi = (s[k] for k in range(COMMON_STATE))
+    phase, f_s, b_s, u_f, r_f, i_u, i_psi, started = (s[k] for k in range(COMMON_STATE))
     amplitude = ca.fmin(ca.fmax(ref[1], 0.05), servo_travel)
     bias_ref, speed_ref, heading_ref = ref[2], ca.fmax(ref[3], 0), ref[4]
     roll, pitch, yaw = _euler(m[0:4])
     yaw_rate = (m[7] * ca.sin(roll) + m[8] * ca.cos(roll)) / ca.fmax(ca.cos(pitch), 1e-6)
-    alpha = 1 - ca.exp(-dt / tuning.measurement_time_constant)
+    # the filters start at the first measurement (the state starts at zero, the vehicle may already cruise)
+    alpha = ca.if_else(started > 0, 1 - ca.exp(-dt / tuning.measurement_time_constant), 1)
     u_f, r_f = u_f + alpha * (m[5] - u_f), r_f + alpha * (yaw_rate - r_f)
     e_psi = ca.atan2(ca.sin(yaw - heading_ref), ca.cos(yaw - heading_ref))
     x = ca.vertcat(u_f - speed_ref, r_f, e_psi, i_u, i_psi)
@@ -126,7 +128,9 @@ def controller_function(name: str, contract: Contract, model: AveragedModel, tun
     dv, law_next = law(x, v_trim, v_lo, v_hi, u_f, s[COMMON_STATE:], dt)
     raw = v_trim + dv
     v = ca.fmin(ca.fmax(raw, v_lo), v_hi)
-    free = ca.fabs(raw - v) < 1e-12  # conditional integration: freeze while the input saturates
+    # conditional integration: freeze while the input is at a bound (the LQR's raw law beyond it, or the MPC's
+    # plan on it: the plan respects the bounds, so "beyond" alone would never freeze the MPC's integrators)
+    free = (raw > v_lo + 1e-9) * (raw < v_hi - 1e-9)
     i_u = i_u + ca.if_else(free[0], (u_f - speed_ref) * dt, 0)
     i_psi = i_psi + ca.if_else(free[1], e_psi * dt, 0)
     beta = 1 - ca.exp(-dt / tuning.command_time_constant)
@@ -135,7 +139,7 @@ def controller_function(name: str, contract: Contract, model: AveragedModel, tun
     phase = ca.fmod(phase + 2 * math.pi * f_s * dt, 2 * math.pi)
     servo = ca.fmin(ca.fmax(b_s + amplitude * ca.sin(phase), -servo_travel), servo_travel)
     commands = ca.vertcat(servo, ca.DM.zeros(n_c - 1)) if n_c > 1 else servo
-    next_state = ca.vertcat(phase, f_s, b_s, u_f, r_f, i_u, i_psi, law_next)
+    next_state = ca.vertcat(phase, f_s, b_s, u_f, r_f, i_u, i_psi, 1, law_next)
     return ca.Function(name, [m, ref, s, dt], [commands, next_state],
                        ["measurements", "references", "state", "dt"], ["commands", "next_state"])
 

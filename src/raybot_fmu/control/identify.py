@@ -1,14 +1,18 @@
 """Identification of the reduced averaged model from the monolithic simulator (no FMI).
 
-The vehicle's own tailbeat controller runs open loop (loops off) with constant references
-(frequency f, amplitude A, bias b); the root body's forward speed u and yaw rate r are averaged
-over one tailbeat period (a moving average of width 1/f removes the beat) and differentiated. The
-averaged model (see `reduced.py`) is linear in its coefficients, so each fit is one numpy least
-squares problem:
+The vehicle's own tailbeat controller runs open loop (loops off) with constant frequency f and
+amplitude A and a bias b that may step once; the root body's forward speed u, yaw rate r, heading psi
+and the bias are averaged over one tailbeat period (a moving average of width 1/f removes the beat).
 
-  surge  u_dot = a (f A)^2 - d u|u|                                  -> (a, d)
-  yaw    r_dot = u^2 (k_b (b - b_0) - k_psi psi) - c_r u r
-               = c1 u^2 b + c2 u^2 + c3 u^2 psi + c4 u r   -> k_b = c1, b_0 = -c2/c1, k_psi = -c3, c_r = -c4
+  surge  u_dot = a (f A)^2 - d u|u|       from runs started at rest, zero bias: linear least squares
+                                           on the differentiated averaged u -> (a, d)
+  yaw    r_dot = (u (k_b (b - b_0) - k_psi psi) - r) / tau_r
+         from bias steps applied at cruise (the run starts at its cruising speed, the step comes
+         after the speed has settled): output-error least squares, the yaw equations integrated
+         (RK4) with the measured averaged u(t), b(t) and the fitted heading trajectories matched
+         to the measured ones -> (k_b, b_0, k_psi, tau_r).
+The yaw law is fitted on trajectories, not on the differentiated yaw rate: the beat residue of the
+averaged r_dot is as large as its signal (equation-error R^2 ~ 0, measured), the heading is not.
 psi is the heading relative to the start (the course, which the disc's lift along its normal cannot
 turn: a biased beat sets a heading offset, a crab angle, not a steady turn; measured).
 """
@@ -19,6 +23,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.optimize import least_squares as nonlinear_least_squares
 
 from ..controller import REFERENCE_NAMES
 from ..spatial import quat_to_euler
@@ -29,21 +34,30 @@ REF = {name: i for i, name in enumerate(REFERENCE_NAMES)}
 
 
 def open_loop_run(vehicle: str, frequency: float, amplitude: float, bias: float, duration: float,
-                  dt: float) -> dict[str, np.ndarray]:
-    """Monolithic run, loops off, constant (f, A, b): time, u [m/s] (body x), r [rad/s] (yaw rate), psi [rad] (yaw)."""
+                  dt: float, initial_speed: float = 0.0, bias_time: float = 0.0) -> dict[str, np.ndarray]:
+    """Monolithic run, loops off, constant (f, A), bias 0 before `bias_time` and `bias` from it on, the root
+    body starting at forward speed `initial_speed` (body x): time, u [m/s] (body x), r [rad/s] (yaw rate),
+    psi [rad] (yaw), b [rad] (the bias reference)."""
     spec = load_vehicle(vehicle)
     c = spec.controller
     off = dict(heading=dataclasses.replace(c.heading, enabled=False), speed=dataclasses.replace(c.speed, enabled=False),
                depth=dataclasses.replace(c.depth, enabled=False))
-    spec = dataclasses.replace(spec, controller=dataclasses.replace(c, **off))
+    velocity = np.array(spec.initial.velocity, dtype=float)
+    if initial_speed:
+        velocity[0] = initial_speed
+    spec = dataclasses.replace(spec, controller=dataclasses.replace(c, **off),
+                               initial=dataclasses.replace(spec.initial, velocity=velocity))
     model = compile_system(spec)
     refs = default_references(model).copy()
-    refs[[REF["frequency_ref"], REF["amplitude_ref"], REF["bias_ref"]]] = frequency, amplitude, bias
-    out = simulate_system(model, duration, dt, references=refs)
+    refs[[REF["frequency_ref"], REF["amplitude_ref"], REF["bias_ref"]]] = frequency, amplitude, 0.0
+    stepped = refs.copy()
+    stepped[REF["bias_ref"]] = bias
+    out = simulate_system(model, duration, dt, references=lambda t: stepped if t >= bias_time - 1e-12 else refs)
     q, w = out["q"][:, model.root], out["nu"][:, model.root, 3:]
     roll, pitch, yaw = quat_to_euler(q)
     r = (w[:, 1] * np.sin(roll) + w[:, 2] * np.cos(roll)) / np.cos(pitch)
-    return {"time": out["time"], "u": out["nu"][:, model.root, 0], "r": r, "psi": np.unwrap(yaw)}
+    return {"time": out["time"], "u": out["nu"][:, model.root, 0], "r": r, "psi": np.unwrap(yaw),
+            "b": np.where(out["time"] >= bias_time - 1e-12, bias, 0.0)}
 
 
 def beat_average(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -56,14 +70,13 @@ def beat_average(t: np.ndarray, x: np.ndarray, period: float) -> tuple[np.ndarra
 
 
 def averaged_rates(run: dict, frequency: float, skip_beats: float = 1.0) -> dict[str, np.ndarray]:
-    """Beat-averaged u, r, psi and the rates of u and r, after `skip_beats` tailbeats of start-up."""
+    """Beat-averaged u, r, psi, b and the rates of u and r, after `skip_beats` tailbeats of start-up."""
     period = 1.0 / frequency
     t, u = beat_average(run["time"], run["u"], period)
-    _, r = beat_average(run["time"], run["r"], period)
-    _, psi = beat_average(run["time"], run["psi"], period)
+    avg = {key: beat_average(run["time"], run[key], period)[1] for key in ("r", "psi", "b")}
     keep = t > skip_beats * period
-    return {"t": t[keep], "u": u[keep], "r": r[keep], "psi": psi[keep],
-            "u_dot": np.gradient(u, t)[keep], "r_dot": np.gradient(r, t)[keep]}
+    return {"t": t[keep], "u": u[keep], **{key: x[keep] for key, x in avg.items()},
+            "u_dot": np.gradient(u, t)[keep], "r_dot": np.gradient(avg["r"], t)[keep]}
 
 
 def least_squares(columns: list[np.ndarray], target: np.ndarray) -> tuple[np.ndarray, dict[str, float]]:
@@ -86,11 +99,48 @@ def fit_surge(points: list[tuple[float, float, dict]]) -> tuple[dict[str, float]
     return {"thrust_gain": float(a), "drag_coefficient": float(d)}, stats
 
 
-def fit_yaw(points: list[tuple[float, dict]]) -> tuple[dict[str, float], dict[str, float]]:
-    """(k_b, b_0, k_psi, c_r) of r_dot = u^2 (k_b (b - b_0) - k_psi psi) - c_r u r from [(b, averaged_rates)]."""
-    cat = lambda key: np.concatenate([p[key] for _, p in points])
-    u, r, psi, r_dot = cat("u"), cat("r"), cat("psi"), cat("r_dot")
-    b = np.concatenate([np.full(p["u"].size, b) for b, p in points])
-    (c1, c2, c3, c4), stats = least_squares([u * u * b, u * u, u * u * psi, u * r], r_dot)
-    return {"yaw_gain": float(c1), "bias_offset": float(-c2 / c1), "heading_stiffness": float(-c3),
-            "yaw_damping": float(-c4)}, stats
+YAW_KEYS = ("yaw_gain", "bias_offset", "heading_stiffness", "yaw_time_constant")
+
+
+def yaw_rate_equation(theta, u, b, psi, r):
+    """r_dot = (u (k_b (b - b_0) - k_psi psi) - r) / tau_r, theta = (k_b, b_0, k_psi, tau_r) (reduced.py)."""
+    k_b, b_0, k_psi, tau_r = theta
+    return (u * (k_b * (b - b_0) - k_psi * psi) - r) / tau_r
+
+
+def simulate_yaw(theta, t, u, b, r0, psi0) -> np.ndarray:
+    """psi (runs, samples) of the yaw law under measured u, b (runs, samples), held over each sample (RK4)."""
+    x = np.array([r0, psi0], dtype=float)  # (r, psi) per run
+    out = np.empty_like(u)
+    out[:, 0] = x[1]
+    for k in range(t.size - 1):
+        h = t[k + 1] - t[k]
+        rates = lambda y: np.array([yaw_rate_equation(theta, u[:, k], b[:, k], y[1], y[0]), y[0]])
+        k1 = rates(x)
+        k2 = rates(x + h / 2 * k1)
+        k3 = rates(x + h / 2 * k2)
+        k4 = rates(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[:, k + 1] = x[1]
+    return out
+
+
+def fit_yaw(runs: list[dict], tau_min: float) -> tuple[dict[str, float], dict[str, float]]:
+    """(k_b, b_0, k_psi, tau_r) of the yaw law by output error from averaged runs (t, u, b, r, psi, r_dot,
+    uniform and equal sampling; cut to the shortest): minimizes sum |psi_model - psi|^2, tau_r >= tau_min
+    (the beat average cannot resolve a faster lag). Returns the coefficients and the fit statistics: heading
+    trajectory RMS and R^2, and the R^2 of the yaw-rate equation on the differentiated data."""
+    n = min(run["t"].size for run in runs)
+    t = runs[0]["t"][:n] - runs[0]["t"][0]
+    u, b, psi, r = (np.array([run[key][:n] for run in runs]) for key in ("u", "b", "psi", "r"))
+    residual = lambda theta: (simulate_yaw(theta, t, u, b, r[:, 0], psi[:, 0]) - psi).ravel()
+    fit = nonlinear_least_squares(residual, [1.0, 0.0, 1.0, max(tau_min, 0.5)],
+                                  bounds=([-np.inf, -0.5, 0.0, tau_min], [np.inf, 0.5, np.inf, np.inf]))
+    error = residual(fit.x)
+    r_dot = np.array([run["r_dot"][:n] for run in runs])
+    equation = r_dot - yaw_rate_equation(fit.x, u, b, psi, r)
+    r2 = lambda e, y: 1.0 - float(np.sum(e ** 2) / np.sum((y - y.mean()) ** 2))
+    return dict(zip(YAW_KEYS, map(float, fit.x))), {
+        "psi_rms": float(np.sqrt(np.mean(error ** 2))), "psi_r2": r2(error, psi),
+        "equation_rms": float(np.sqrt(np.mean(equation ** 2))), "equation_r2": r2(equation, r_dot),
+        "samples": int(psi.size), "tau_at_bound": bool(fit.x[3] <= tau_min * (1 + 1e-6))}

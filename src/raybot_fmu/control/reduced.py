@@ -5,12 +5,14 @@ zyx Euler yaw); inputs v = (f, b): tailbeat frequency [Hz] and servo bias [rad],
 a fixed parameter of the design. Averaged over one tailbeat:
 
   u_dot   = a (f A)^2 - d u|u|                          thrust ~ (tail tip speed)^2, quadratic drag
-  r_dot   = u^2 (k_b (b - b_0) - k_psi psi) - c_r u r   a biased tail is a yaw moment ~ u^2; the tail's
-  psi_dot = r                                            weathervane moment ~ u^2 psi and damping ~ u r
+  r_dot   = (u (k_b (b - b_0) - k_psi psi) - r) / tau_r  the yaw rate follows the crab rate within tau_r:
+  psi_dot = r                                            a biased tail turns the disc at ~ u (b - b_0), the
+                                                         weathervane turns it back at ~ u psi
 
 psi is the heading relative to the course: the flat disc makes no side force, so a biased beat sets
-a crab angle psi = k_b (b - b_0) / k_psi rather than a steady turn (measured, docs/control.md).
-(a, d, k_b, b_0, k_psi, c_r) are fitted from the simulator by `identify.py` (orchestration/identify_averaged.py
+a crab angle psi = k_b (b - b_0) / k_psi, reached with the time constant 1 / (k_psi u), rather than a
+steady turn (measured from bias steps at cruise, docs/control.md).
+(a, d, k_b, b_0, k_psi, tau_r) are fitted from the simulator by `identify.py` (orchestration/identify_averaged.py
 writes them to control/data/<vehicle>.json with the fit residuals). Servo limits from the vehicle's
 [actuator.servo]: the beat's peak shaft rate 2 pi f A <= no_load_speed and |b| + A <= travel; and the fit's validity:
 f A <= max_tip_rate (beyond it the loaded servo no longer follows and thrust stops growing; measured).
@@ -39,10 +41,10 @@ class AveragedModel:
     amplitude: float  # rad, tailbeat amplitude A the design uses
     thrust_gain: float  # a [m/s^2 per (Hz rad)^2]
     drag_coefficient: float  # d [1/m]
-    yaw_gain: float  # k_b [1/(m^2 rad)]: yaw acceleration per (bias u^2)
+    yaw_gain: float  # k_b [1/(m rad)]: crab yaw rate per (bias u)
     bias_offset: float  # b_0 [rad]: bias of zero yaw moment
-    heading_stiffness: float  # k_psi [1/m^2]: weathervane yaw acceleration per (psi u^2)
-    yaw_damping: float  # c_r [1/m]: yaw damping per speed
+    heading_stiffness: float  # k_psi [1/m]: weathervane yaw rate per (psi u)
+    yaw_time_constant: float  # tau_r [s]: lag of the yaw rate behind the crab rate
     max_tip_rate: float  # f A [Hz rad] up to which the surge fit holds (the largest of the fit grid)
     max_frequency: float  # Hz, min(no_load_speed / (2 pi A), max_tip_rate / A)
     max_bias: float  # rad, travel - A
@@ -82,8 +84,8 @@ def dynamics(model: AveragedModel) -> ca.Function:
     u, r = x[0], x[1]
     f, b = v[0], v[1]
     rhs = ca.vertcat(model.thrust_gain * (f * model.amplitude) ** 2 - model.drag_coefficient * u * ca.fabs(u),
-                     u * u * (model.yaw_gain * (b - model.bias_offset) - model.heading_stiffness * x[2])
-                     - model.yaw_damping * u * r, r)
+                     (u * (model.yaw_gain * (b - model.bias_offset) - model.heading_stiffness * x[2]) - r)
+                     / model.yaw_time_constant, r)
     return ca.Function("averaged", [x, v], [rhs], ["x", "v"], ["x_dot"])
 
 
