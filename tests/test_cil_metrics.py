@@ -68,3 +68,12 @@ def test_scenario_schedule_and_refusal():
     assert s.reference("heading_ref", 5.0, 0.7) == 0.7
     with pytest.raises(ValueError, match="tracked"):
         Scenario("bad", "d", 1.0, "roll", (), 0.0, 0.1)
+
+
+def test_depth_change_starts_at_the_vehicles_own_depth_and_speed():
+    from raybot_fmu.cil import scenario
+    s = scenario("depth_change").for_vehicle(0.3, 0.2)
+    assert s.initial_speed == 0.2 and not s.from_vehicle
+    assert s.reference("depth_ref", 0.0, 9.9) == pytest.approx(0.3) and s.reference("depth_ref", 6.0, 9.9) == pytest.approx(0.5)
+    assert s.reference("speed_ref", 0.0, 9.9) == 0.25
+    assert scenario("heading_step").for_vehicle(0.3, 0.2) == scenario("heading_step")

@@ -93,8 +93,9 @@ def measurements(model: SystemModel, body: BodyState, eta, rate) -> np.ndarray:
                            eta[model.commanded], rate[model.commanded]])
 
 
-def system_step(model: SystemModel, state: SystemState, references, dt: float) -> SystemState:
-    """Advance the whole vehicle by dt (order: controller, actuator, hydro, dynamics)."""
+def system_step(model: SystemModel, state: SystemState, references, dt: float, joint_commands=None) -> SystemState:
+    """Advance the whole vehicle by dt (order: controller, actuator, hydro, dynamics). `joint_commands`
+    (one per depth-loop joint, the controller's unit) replaces the depth loop's commands: open-loop excitation."""
     t = state.t
     eta, rate = joint_state(model.body, state.body)
     efforts = np.zeros(model.body.coords.size)
@@ -103,6 +104,8 @@ def system_step(model: SystemModel, state: SystemState, references, dt: float) -
         controller_state, commands = ctl.controller_step(
             model.controller, state.controller, measurements(model, state.body, eta, rate), references, dt, t)
         servo_command = commands[0]
+        if joint_commands is not None:
+            commands = np.concatenate([[servo_command], np.broadcast_to(joint_commands, commands[1:].shape)])
         efforts[model.commanded] += model.command_gain * commands[1:]
     actuator_state, servo_angle = state.actuator, state.servo_angle
     if model.actuator:
@@ -123,8 +126,10 @@ def default_references(model: SystemModel) -> np.ndarray:
 
 
 def simulate_system(model: SystemModel, t_end: float, dt: float | None = None, references=None,
-                    record_every: int = 1, state: SystemState | None = None) -> dict[str, np.ndarray]:
-    """Run the monolithic system; `references` is an array or a function of t. Returns sampled signals:
+                    record_every: int = 1, state: SystemState | None = None,
+                    joint_commands=None) -> dict[str, np.ndarray]:
+    """Run the monolithic system; `references` is an array or a function of t; `joint_commands` (a function
+    of t, optional) overrides the depth-loop joints' commands (system_step). Returns sampled signals:
     time, r (k, N, 3), q (k, N, 4), nu (k, N, 6), eta, eta_dot (k, n_coords), efforts, servo_angle."""
     dt = model.body.time_step if dt is None else dt
     state = initial_system_state(model) if state is None else state
@@ -140,7 +145,7 @@ def simulate_system(model: SystemModel, t_end: float, dt: float | None = None, r
     record(state)
     for k in range(int(round((t_end - state.t) / dt))):
         r_t = refs(state.t) if callable(refs) else refs
-        state = system_step(model, state, r_t, dt)
+        state = system_step(model, state, r_t, dt, None if joint_commands is None else joint_commands(state.t))
         if (k + 1) % record_every == 0:
             record(state)
     return {k: np.array(v) for k, v in out.items()}

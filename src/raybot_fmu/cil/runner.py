@@ -108,8 +108,8 @@ def _config(scenario: Scenario, ssp: Path, controller: Path, contract, root: str
     if elements:
         parameters = work / f"{scenario.name}.ssv"
         parameters.write_bytes(ssv_xml(scenario.name, elements))
-    names = [f"dynamics.{root}.q[{k}]" for k in range(1, 5)] + [f"dynamics.{root}.v[1]", f"dynamics.{root}.r[3]",
-                                                                  "controller.servo_command"]
+    names = [f"dynamics.{root}.q[{k}]" for k in range(1, 5)] + [f"dynamics.{root}.v[1]", f"dynamics.{root}.r[3]"] + \
+        [f"controller.{p.name}" for p in contract.commands]
     return {"ssp": str(ssp), "controller": str(Path(controller).resolve()), "duration": scenario.duration,
             "schedule": schedule, "parameters": str(parameters) if parameters else None, "names": names,
             "output_interval": OUTPUT_INTERVAL, "step_size": step_size}
@@ -123,7 +123,9 @@ def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndar
                "depth": lambda: -raw[f"dynamics.{root}.r[3]"]}[scenario.tracked]()
     schedule = np.array(cfg["schedule"][f"controller.{scenario.tracked}_ref"])
     reference = schedule[np.searchsorted(schedule[:, 0], t + 1e-12, side="right") - 1, 1]
-    return {"time": t, "tracked": tracked, "reference": reference, "command": raw["controller.servo_command"]}
+    joints = [raw[k] for k in cfg["names"][7:]]  # the depth-loop joints' commands, after servo_command
+    return {"time": t, "tracked": tracked, "reference": reference, "command": raw["controller.servo_command"],
+            "joint_commands": np.array(joints).reshape(len(joints), t.size)}
 
 
 def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] = SUITE, *, jobs: int = 2,
@@ -133,6 +135,7 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
     contract = controller_contract(path)
     require_fmu(Path(controller_fmu), contract)
     runnable, skipped = applicable(scenarios, contract)
+    runnable = [s.for_vehicle(-float(spec.initial.position[2]), float(spec.initial.velocity[0])) for s in runnable]
     ssp = ensure_system(path, components_for(spec), cache_dir=cache_dir)
     hydro = next(c for c in components_for(spec) if c.name == "hydro").create(path).ports
     dynamics = initial_ports(spec)
@@ -192,8 +195,11 @@ def plot(results: Sequence[ScenarioResult], out: Path, label: str) -> list[Path]
         a.set_ylabel(f"{r.scenario.tracked} [{TRACKED[r.scenario.tracked]}]")
         a.set_title(f"{label}: {r.scenario.name} ({'PASS' if r.passed else 'FAIL'})")
         a.legend(fontsize=7)
-        b.plot(s["time"], s["command"], lw=0.6)
-        b.set_ylabel("servo_command [rad]")
+        b.plot(s["time"], s["command"], lw=0.6, label="servo_command")
+        for k, c in enumerate(s.get("joint_commands", ())):
+            b.plot(s["time"], c, lw=1.0, label=f"depth joint command {k + 1}")
+        b.set_ylabel("command [rad]")
+        b.legend(fontsize=7)
         b.set_xlabel("time [s]")
         fig.tight_layout()
         paths.append(out / f"cil_{r.scenario.name}.png")

@@ -8,7 +8,7 @@ travel or rate (any violation fails).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 TRACKED = {"heading": "rad", "speed": "m/s", "depth": "m"}
 
@@ -43,12 +43,22 @@ class Scenario:
     current: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s, inertial, hydro.current[1..3]
     needs_depth: bool = False  # needs depth-loop commands in the contract
     initial_speed: float = 0.0  # m/s, root body's initial surge velocity (body frame), dynamics.initial.v[1]
+    from_vehicle: bool = False  # depth_ref values are offsets from the vehicle's initial depth, and the initial
+    #                             speed is its initial forward speed (`for_vehicle`)
 
     def __post_init__(self):
         if self.tracked not in TRACKED:
             raise ValueError(f"scenario '{self.name}': tracked must be one of {tuple(TRACKED)}, got '{self.tracked}'")
         if not 0.0 <= self.step_time < self.duration:
             raise ValueError(f"scenario '{self.name}': need 0 <= step_time < duration")
+
+    def for_vehicle(self, depth: float, speed: float) -> "Scenario":
+        """The scenario for a vehicle starting `depth` [m] deep at forward speed `speed` [m/s]: with from_vehicle,
+        depth_ref = depth + offset and initial_speed = speed; otherwise unchanged."""
+        if not self.from_vehicle:
+            return self
+        refs = tuple((n, t, depth + v if n == "depth_ref" else v) for n, t, v in self.references)
+        return replace(self, references=refs, initial_speed=speed, from_vehicle=False)
 
     def reference(self, name: str, t: float, default: float) -> float:
         """The value of reference `name` at time t."""
@@ -60,6 +70,9 @@ class Scenario:
 
 
 SPEED = 0.12  # m/s, cruise speed of the suite (f A ~ 0.3 Hz rad, below the servo's limit)
+DEPTH_STEP = 0.2  # m, down from the vehicle's initial depth (docs/cil.md: the thresholds' measured basis)
+DEPTH_SPEED = 0.25  # m/s: the bend holds raybot_dive level only above ~0.17 m/s (trim bend -0.41 rad of its 0.6 at
+#                     0.2 m/s, -0.29 at 0.25; control/data/raybot_dive.json), so the depth step swims faster
 
 SUITE = (
     Scenario("heading_step", "cruise at 0.12 m/s, heading 0 -> 0.3 rad at 6 s", 24.0, "heading",
@@ -74,9 +87,12 @@ SUITE = (
     Scenario("saturation", "from cruise at 0.12 m/s, speed_ref 0.4 m/s, beyond the servo's reach: commands must "
              "stay within the servo", 15.0, "speed", (("speed_ref", 0.0, 0.4), ("heading_ref", 0.0, 0.0)), 5.0, 0.02,
              Thresholds(), initial_speed=SPEED),
-    Scenario("depth_change", "depth 0.1 -> 0.3 m at 5 s through the depth loop (vehicles with one)", 25.0,
-             "depth", (("speed_ref", 0.0, SPEED), ("depth_ref", 0.0, 0.1), ("depth_ref", 5.0, 0.3)), 5.0, 0.03,
-             Thresholds(settling_time=15.0, overshoot=0.3, rms_error=0.08), needs_depth=True),
+    Scenario("depth_change", "from the vehicle's own depth and initial speed, 0.25 m/s, depth +0.2 m at 6 s "
+             "through the depth loop (vehicles with one), heading held", 30.0, "depth",
+             (("speed_ref", 0.0, DEPTH_SPEED), ("depth_ref", 0.0, 0.0), ("depth_ref", 6.0, DEPTH_STEP),
+              ("heading_ref", 0.0, 0.0)), 6.0, 0.03,
+             Thresholds(rise_time=8.0, settling_time=15.0, overshoot=0.3, rms_error=0.08), needs_depth=True,
+             from_vehicle=True),
 )
 
 

@@ -29,7 +29,12 @@ def design(kind: str, vehicle: str | Path):
         raise ContractError(f"vehicle '{spec.name}'", ["the designs drive a servo tail; it has no [actuator]"])
     travel = min(spec.actuator.servo.travel, spec.controller.command_limit)
     build = d.lqr_controller if kind == "lqr" else d.mpc_controller
-    function = build(contract, load_model(spec.name), travel, spec.actuator.servo.no_load_speed)
+    depth = spec.controller.depth
+    if depth.enabled and depth.output != "angle":
+        raise ContractError(f"vehicle '{spec.name}'", ["the designs command the depth-loop joints' rest angles "
+                                                       f"([controller.depth] output = \"angle\"), not '{depth.output}'"])
+    bend = d.BendServo(depth.signs, depth.fin_limit) if depth.enabled else None
+    function = build(contract, load_model(spec.name), travel, spec.actuator.servo.no_load_speed, bend=bend)
     problems = function_problems(function, contract)
     if problems:  # the designs are built from the contract: this is a bug, not a user error
         raise RuntimeError(f"design '{kind}' for {spec.name} breaks the contract: {problems}")

@@ -14,10 +14,19 @@ Both are one CasADi Function of the controller contract (`contract.py`) with the
             rate 0.9 no_load_speed - 2 pi f A (so the command never outruns the servo);
             phi += 2 pi f dt, servo_command = clip(b + A sin(phi), +-travel).
 
+With depth-loop joints in the contract (and the depth law in the model) both designs add the same depth block,
+a gain-scheduled LQR on the bend beta (+ nose down; joint j is commanded s_j beta, the rest angle of its spring):
+
+  estimate  pitch theta (+ nose down), pitch rate q = wy cos(roll) - wz sin(roll), depth = -z, low-passed over
+            tau_m from the first measurement on;
+  error     x_d = (q_f, theta_f - theta_trim(u_ref), depth_f - depth_ref, I_d), I_d = int (depth - depth_ref) dt
+            (frozen while the bend is at its limit);
+  law       beta = clip(beta_trim(u_ref) - K_d(u_ref) x_d, +-bend_limit) (the vehicle's depth-loop fin_limit),
+            scheduled on the speed reference, not on the filtered speed (whose swings move the trim ~ 1 / u^2).
+
 Measurements are read by position: the contract's first nine are (qw, qx, qy, qz, z, forward_speed,
-wx, wy, wz) of the root body; references are (frequency_ref [unused: speed is closed], amplitude_ref,
-bias_ref [feed-forward], speed_ref, heading_ref, depth_ref [unused: no depth actuation in the
-averaged model]). Extra commands (depth-loop joints) are held at zero.
+wx, wy, wz) of the root body (then the depth joints' angles and rates, unused); references are (frequency_ref
+[unused: speed is closed], amplitude_ref, bias_ref [feed-forward], speed_ref, heading_ref, depth_ref).
 """
 
 from __future__ import annotations
@@ -29,8 +38,8 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
-from .contract import Contract
-from .reduced import AveragedModel, linearize
+from .contract import Contract, ContractError
+from .reduced import AveragedModel, ModelDataError, linearize, linearize_depth
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,21 @@ class Tuning:
     mpc_period: float = 0.1  # s, Ts (re-planned every Ts, the plan's first move held in between)
     mpc_horizon: int = 20  # N steps
     rate_weight: float = 0.5  # weight of (Delta v / v_scale)^2 between plan steps
+    # depth block (contracts with depth-loop joints); tuned in the CIL depth_change scenario on raybot_dive (0.3 ->
+    # 0.5 m at 0.25 m/s; candidates measured: docs/control.md)
+    pitch_rate: float = 0.3  # rad/s
+    pitch: float = 0.05  # rad
+    depth_error: float = 0.05  # m
+    depth_integral: float = 0.3  # m s
+    bend: float = 0.3  # rad
+
+
+@dataclass(frozen=True)
+class BendServo:
+    """The depth-loop joints a design commands: joint j gets s_j beta [rad, rest angle], |beta| <= limit."""
+
+    signs: tuple[float, ...]
+    limit: float  # rad, the vehicle's [controller.depth] fin_limit
 
 
 def augmented(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
@@ -81,6 +105,29 @@ def lqr_gains(model: AveragedModel, tuning: Tuning = Tuning()) -> np.ndarray:
     return np.array(gains)
 
 
+def depth_augmented(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Linear depth error model x_d_dot = A x_d + B dbeta, x_d = (q, dtheta, e_depth, I_d), from `linearize_depth`."""
+    A3, B3 = linearize_depth(model, speed)
+    A = np.zeros((4, 4))
+    A[:3, :3] = A3
+    A[3, 2] = 1.0
+    B = np.zeros((4, 1))
+    B[:3] = B3
+    return A, B
+
+
+def depth_gains(model: AveragedModel, tuning: Tuning = Tuning()) -> np.ndarray:
+    """K_d (len(schedule), 1, 4) of the continuous LQR of the depth block at each trim speed (CARE)."""
+    Q = np.diag(1.0 / np.array([tuning.pitch_rate, tuning.pitch, tuning.depth_error, tuning.depth_integral]) ** 2)
+    R = np.array([[1.0 / tuning.bend ** 2]])
+    gains = []
+    for speed in tuning.schedule:
+        A, B = depth_augmented(model, speed)
+        P = solve_continuous_are(A, B, Q, R)
+        gains.append(np.linalg.solve(R, B.T @ P))
+    return np.array(gains)
+
+
 def _scheduled(gains: np.ndarray, grid, speed):
     """sum_i hat_i(speed) K_i: piecewise-linear interpolation of the gains on a uniform grid (speed clipped)."""
     h = grid[1] - grid[0]
@@ -102,14 +149,42 @@ def _euler(q):
 
 
 COMMON_STATE = 8  # phase, f_s, b_s, u_f, r_f, I_u, I_psi, started (0 before the first step, then 1)
+DEPTH_STATE = 4  # theta_f, q_f, depth_f, I_d (after the law's state; contracts with depth-loop joints)
+
+
+def _depth_block(model: AveragedModel, tuning: Tuning, bend: BendServo, m, ref, state, alpha, roll, pitch, dt):
+    """(joint commands, next depth state) of the scheduled depth LQR (module docstring)."""
+    speed = ref[3]  # trim and gains at the speed reference: the filtered speed's swings (the beat, the speed loop's
+    #                 transients) would move the trim bend (~ 1 / u^2) with them
+    theta_f, q_f, depth_f, i_d = (state[k] for k in range(DEPTH_STATE))
+    pitch_rate = m[7] * ca.cos(roll) - m[8] * ca.sin(roll)
+    theta_f, q_f, depth_f = (y + alpha * (x - y) for x, y in ((pitch, theta_f), (pitch_rate, q_f), (-m[4], depth_f)))
+    u = ca.fmin(ca.fmax(speed, tuning.schedule[0]), tuning.schedule[-1])
+    theta_trim = model.glide_offset - ca.asin(ca.fmin(ca.fmax(model.heave_rate / u, -1), 1))
+    beta_trim = model.bend_offset + (model.pitch_stiffness * theta_trim - model.pitch_moment) / (model.pitch_gain * u ** 2)
+    e_d = depth_f - ref[5]
+    x_d = ca.vertcat(q_f, theta_f - theta_trim, e_d, i_d)
+    raw = beta_trim - ca.mtimes(_scheduled(depth_gains(model, tuning), tuning.schedule, speed), x_d)
+    beta = ca.fmin(ca.fmax(raw, -bend.limit), bend.limit)
+    i_d = i_d + ca.if_else((raw > -bend.limit) * (raw < bend.limit), e_d * dt, 0)
+    return ca.DM(bend.signs) * beta, ca.vertcat(theta_f, q_f, depth_f, i_d)
 
 
 def controller_function(name: str, contract: Contract, model: AveragedModel, tuning: Tuning, law,
-                        law_state: int, servo_travel: float, servo_rate: float) -> ca.Function:
-    """The contract's Function around `law(x, v_trim, v_lo, v_hi, u_f, law_state, dt) -> (dv, next_law_state)`."""
+                        law_state: int, servo_travel: float, servo_rate: float,
+                        bend: BendServo | None = None) -> ca.Function:
+    """The contract's Function around `law(x, v_trim, v_lo, v_hi, u_f, law_state, dt) -> (dv, next_law_state)`,
+    with the depth block on the contract's depth-loop joints (`bend`, needed when the contract has them)."""
     n_m, n_r, n_c = len(contract.measurements), len(contract.references), len(contract.commands)
+    if n_c > 1 and (bend is None or len(bend.signs) != n_c - 1):
+        raise ContractError(f"vehicle '{contract.vehicle}'", [f"the design needs a bend servo for its {n_c - 1} "
+                                                              "depth-loop joint command(s)"])
+    if n_c > 1 and not model.has_depth:
+        raise ModelDataError(f"the averaged model of '{model.vehicle}' has no depth law but its contract has depth-loop "
+                             "commands; run orchestration/identify_averaged.py to fit one")
+    n_depth = DEPTH_STATE if n_c > 1 else 0
     m, ref = ca.MX.sym("measurements", n_m), ca.MX.sym("references", n_r)
-    s, dt = ca.MX.sym("state", COMMON_STATE + law_state), ca.MX.sym("dt")
+    s, dt = ca.MX.sym("state", COMMON_STATE + law_state + n_depth), ca.MX.sym("dt")
     phase, f_s, b_s, u_f, r_f, i_u, i_psi, started = (s[k] for k in range(COMMON_STATE))
     amplitude = ca.fmin(ca.fmax(ref[1], 0.05), servo_travel)
     bias_ref, speed_ref, heading_ref = ref[2], ca.fmax(ref[3], 0), ref[4]
@@ -125,7 +200,7 @@ def controller_function(name: str, contract: Contract, model: AveragedModel, tun
     f_trim = math.sqrt(model.drag_coefficient / model.thrust_gain) * speed_ref / amplitude
     v_trim = ca.vertcat(f_trim, model.bias_offset + bias_ref)
     v_lo, v_hi = ca.vertcat(0, -b_max), ca.vertcat(f_max, b_max)
-    dv, law_next = law(x, v_trim, v_lo, v_hi, u_f, s[COMMON_STATE:], dt)
+    dv, law_next = law(x, v_trim, v_lo, v_hi, u_f, s[COMMON_STATE:COMMON_STATE + law_state], dt)
     raw = v_trim + dv
     v = ca.fmin(ca.fmax(raw, v_lo), v_hi)
     # conditional integration: freeze while the input is at a bound (the LQR's raw law beyond it, or the MPC's
@@ -138,20 +213,23 @@ def controller_function(name: str, contract: Contract, model: AveragedModel, tun
     f_s, b_s = f_s + beta * (v[0] - f_s), b_s + ca.fmin(ca.fmax(beta * (v[1] - b_s), -spare), spare)
     phase = ca.fmod(phase + 2 * math.pi * f_s * dt, 2 * math.pi)
     servo = ca.fmin(ca.fmax(b_s + amplitude * ca.sin(phase), -servo_travel), servo_travel)
-    commands = ca.vertcat(servo, ca.DM.zeros(n_c - 1)) if n_c > 1 else servo
-    next_state = ca.vertcat(phase, f_s, b_s, u_f, r_f, i_u, i_psi, 1, law_next)
+    commands, next_state = servo, ca.vertcat(phase, f_s, b_s, u_f, r_f, i_u, i_psi, 1, law_next)
+    if n_depth:
+        joints, depth_next = _depth_block(model, tuning, bend, m, ref, s[COMMON_STATE + law_state:], alpha, roll,
+                                          pitch, dt)
+        commands, next_state = ca.vertcat(servo, joints), ca.vertcat(next_state, depth_next)
     return ca.Function(name, [m, ref, s, dt], [commands, next_state],
                        ["measurements", "references", "state", "dt"], ["commands", "next_state"])
 
 
 def lqr_controller(contract: Contract, model: AveragedModel, servo_travel: float, servo_rate: float,
-                   tuning: Tuning = Tuning()) -> ca.Function:
-    """The gain-scheduled LQR heading-and-speed controller as a contract Function."""
+                   tuning: Tuning = Tuning(), bend: BendServo | None = None) -> ca.Function:
+    """The gain-scheduled LQR heading-and-speed (and depth, with `bend`) controller as a contract Function."""
     gains, grid = lqr_gains(model, tuning), tuning.schedule
 
     def law(x, v_trim, v_lo, v_hi, u_f, state, dt):
         return -ca.mtimes(_scheduled(gains, grid, u_f), x), ca.MX.zeros(0)
-    return controller_function("lqr", contract, model, tuning, law, 0, servo_travel, servo_rate)
+    return controller_function("lqr", contract, model, tuning, law, 0, servo_travel, servo_rate, bend)
 
 
 def mpc_problem(model: AveragedModel, tuning: Tuning = Tuning()) -> ca.Function:
@@ -187,9 +265,10 @@ def mpc_problem(model: AveragedModel, tuning: Tuning = Tuning()) -> ca.Function:
 
 
 def mpc_controller(contract: Contract, model: AveragedModel, servo_travel: float, servo_rate: float,
-                   tuning: Tuning = Tuning()) -> ca.Function:
+                   tuning: Tuning = Tuning(), bend: BendServo | None = None) -> ca.Function:
     """The MPC speed-and-heading controller as a contract Function: re-plans every Ts, warm-started from the
-    previous plan (kept in the state with the held move and the time since the last plan)."""
+    previous plan (kept in the state with the held move and the time since the last plan); depth (with `bend`)
+    by the LQR depth block."""
     N, Ts = tuning.mpc_horizon, tuning.mpc_period
     plan = mpc_problem(model, tuning)
     n_plan = 2 * N + 5 * (N + 1)
@@ -211,4 +290,4 @@ def mpc_controller(contract: Contract, model: AveragedModel, servo_travel: float
         new_held = out[:2]
         clock_next = ca.if_else(due, Ts, clock) - dt
         return new_held, ca.vertcat(clock_next, new_held, out[2:])
-    return controller_function("mpc", contract, model, tuning, law, 3 + n_plan, servo_travel, servo_rate)
+    return controller_function("mpc", contract, model, tuning, law, 3 + n_plan, servo_travel, servo_rate, bend)

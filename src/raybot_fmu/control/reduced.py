@@ -12,6 +12,12 @@ a fixed parameter of the design. Averaged over one tailbeat:
 psi is the heading relative to the course: the flat disc makes no side force, so a biased beat sets
 a crab angle psi = k_b (b - b_0) / k_psi, reached with the time constant 1 / (k_psi u), rather than a
 steady turn (measured from bias steps at cruise, docs/control.md).
+With a depth loop (the tail bend beta, + nose down, joint command s_j beta), the depth law, x = (q, theta, depth):
+
+  q_dot     = k_beta u^2 (beta - beta_0) + m_0 - k_theta theta - c_q q   the bend's lift ~ u^2, a steady
+  theta_dot = q                                                          moment, hydrostatic restoring
+  depth_dot = u sin(theta - theta_0) + w_0                               glide path, buoyancy drift
+
 (a, d, k_b, b_0, k_psi, tau_r) are fitted from the simulator by `identify.py` (orchestration/identify_averaged.py
 writes them to control/data/<vehicle>.json with the fit residuals). Servo limits from the vehicle's
 [actuator.servo]: the beat's peak shaft rate 2 pi f A <= no_load_speed and |b| + A <= travel; and the fit's validity:
@@ -48,10 +54,28 @@ class AveragedModel:
     max_tip_rate: float  # f A [Hz rad] up to which the surge fit holds (the largest of the fit grid)
     max_frequency: float  # Hz, min(no_load_speed / (2 pi A), max_tip_rate / A)
     max_bias: float  # rad, travel - A
+    # the depth law (vehicles with a depth loop; None otherwise), x = (q, theta, depth), input the bend beta
+    pitch_gain: float | None = None  # k_beta [1/m^2 per rad]: pitch acceleration per (u^2 bend)
+    bend_offset: float | None = None  # beta_0 [rad]: bend of zero bend moment
+    pitch_moment: float | None = None  # m_0 [rad/s^2]: speed-independent pitch acceleration (trim, buoyancy)
+    pitch_stiffness: float | None = None  # k_theta [1/s^2]: hydrostatic restoring
+    pitch_damping: float | None = None  # c_q [1/s]
+    glide_offset: float | None = None  # theta_0 [rad]: pitch of a level path (no depth rate from u)
+    heave_rate: float | None = None  # w_0 [m/s]: depth drift (reserve buoyancy), + down
 
     def trim(self, speed: float) -> tuple[float, float]:
         """(f, b) holding speed u straight: a (f A)^2 = d u^2, b = b_0."""
         return math.sqrt(self.drag_coefficient / self.thrust_gain) * speed / self.amplitude, self.bias_offset
+
+    @property
+    def has_depth(self) -> bool:
+        return self.pitch_gain is not None
+
+    def depth_trim(self, speed: float) -> tuple[float, float]:
+        """(theta, beta) holding depth at speed u: u sin(theta - theta_0) + w_0 = 0 and q_dot = 0."""
+        theta = self.glide_offset - math.asin(max(-1.0, min(1.0, self.heave_rate / speed)))
+        beta = self.bend_offset + (self.pitch_stiffness * theta - self.pitch_moment) / (self.pitch_gain * speed ** 2)
+        return theta, beta
 
 
 class ModelDataError(RaybotError):
@@ -99,9 +123,34 @@ def linearize(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.ndarra
     return np.array(A), np.array(B)
 
 
-def simulate(model: AveragedModel, x0, inputs, dt: float) -> np.ndarray:
-    """States (n+1, 3) of the averaged model under inputs (n, 2) held over dt, RK4."""
-    F = dynamics(model)
+def depth_dynamics(model: AveragedModel) -> ca.Function:
+    """x_dot = G(x, v): the depth law, x = (q, theta, depth) [rad/s, rad (+ nose down), m (-z)], v = (u, beta)
+    [m/s, rad (+ nose down)]: q_dot = k_beta u^2 (beta - beta_0) + m_0 - k_theta theta - c_q q, theta_dot = q,
+    depth_dot = u sin(theta - theta_0) + w_0."""
+    if not model.has_depth:
+        raise ModelDataError(f"the averaged model of '{model.vehicle}' has no depth law (no depth loop identified)")
+    x, v = ca.SX.sym("x", 3), ca.SX.sym("v", 2)
+    q, theta = x[0], x[1]
+    u, beta = v[0], v[1]
+    rhs = ca.vertcat(model.pitch_gain * u ** 2 * (beta - model.bend_offset) + model.pitch_moment
+                     - model.pitch_stiffness * theta - model.pitch_damping * q, q,
+                     u * ca.sin(theta - model.glide_offset) + model.heave_rate)
+    return ca.Function("depth_law", [x, v], [rhs], ["x", "v"], ["x_dot"])
+
+
+def linearize_depth(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) = (dG/dx, dG/dbeta) at the level trim of `speed` (u a parameter), by algorithmic differentiation."""
+    x, beta = ca.SX.sym("x", 3), ca.SX.sym("beta")
+    rhs = depth_dynamics(model)(x, ca.vertcat(speed, beta))
+    jac = ca.Function("depth_jacobian", [x, beta], [ca.jacobian(rhs, x), ca.jacobian(rhs, beta)])
+    theta0, beta0 = model.depth_trim(speed)
+    A, B = jac([0.0, theta0, 0.0], beta0)
+    return np.array(A), np.array(B)
+
+
+def simulate(model: AveragedModel, x0, inputs, dt: float, F: ca.Function | None = None) -> np.ndarray:
+    """States (n+1, n_x) of the averaged model (or of F, e.g. depth_dynamics) under inputs (n, 2) held over dt, RK4."""
+    F = dynamics(model) if F is None else F
     xs = [np.asarray(x0, dtype=float)]
     for v in np.asarray(inputs, dtype=float):
         x = xs[-1]
