@@ -313,3 +313,49 @@ def test_universal_joint_transmits_twist():
         assert abs(w @ np.cross(e1, e2)) < 1e-7  # no rotation about e1 x e2
     eta, rate = joint_state(model, state)
     assert np.ptp([joint_state(model, s)[0][0] for s in samples]) > 0.1  # it swings on both axes
+
+
+def test_a_diverging_integration_and_non_finite_loads_are_named():
+    """A 1 kg sphere with quadratic drag 1e4 N s^2/m^2 at dt = 10 ms: v <- v - dt c v|v| / m overshoots by a
+    factor ~ dt c |v| / m >> 2 each step and blows up; the step that leaves the finite numbers is refused,
+    naming the body, the time and the step. NaN loads are refused as inputs, naming body and component."""
+    from raybot_fmu.errors import DivergedError, InputValueError
+    from raybot_fmu.system import compile_system, simulate_system
+    from raybot_fmu.vehicle import load_vehicle
+
+    text = """
+[vehicle]
+name = "dragged"
+gravity = 0.0
+[[body]]
+name = "ball"
+mass = 1.0
+inertia = [0.01, 0.01, 0.01]
+volume = 0.001
+[body.hydro]
+buoyancy = false
+added_mass = false
+drag_quadratic = [1e4, 0.0, 0.0, 0.0, 0.0, 0.0]
+[initial]
+position = [0.0, 0.0, -1.0]
+velocity = [1.0, 0.0, 0.0]
+"""
+    import tempfile
+    from pathlib import Path
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "dragged.toml"
+        path.write_text(text)
+        model = compile_system(load_vehicle(path))
+    with pytest.raises(DivergedError) as err:
+        simulate_system(model, 1.0, 0.01)
+    assert err.value.body == "ball" and err.value.time_step == 0.01 and 0 < err.value.time < 0.2  # measured 0.07 s
+    assert "smaller" in str(err.value) or "lower" in str(err.value)
+    simulate_system(model, 0.2, 1e-5, record_every=1000)  # dt c |v| / m = 0.1: it just slows down
+    body = compile_model(load_vehicle("pendulum"))
+    state = initial_state(body, load_vehicle("pendulum"))
+    with pytest.raises(InputValueError) as err:
+        step(body, state, np.full((1, 6), np.nan), np.zeros(1), 1e-3)
+    assert err.value.variable == "bob.wrench[1]"
+    with pytest.raises(InputValueError) as err:
+        step(body, state, np.zeros((1, 6)), [np.inf], 1e-3)
+    assert err.value.variable == "pivot.effort"

@@ -16,6 +16,17 @@ class VehicleFileError(RaybotError):
         super().__init__(f"{where}: {message}")
 
 
+class DivergedError(RaybotError):
+    """The integration blew up: a body's state, or the loads of a finite state, are no longer finite after a
+    step; names the body, the time and the step."""
+
+    def __init__(self, body: str, time: float, time_step: float):
+        self.body, self.time, self.time_step = body, time, time_step
+        super().__init__(f"body '{body}' at t = {time:.6g} s: its state or loads are no longer finite after a step of "
+                         f"{time_step:g} s; the integration diverged (a time step too large for the stiffest "
+                         f"load: lower [solver] time_step or --step-size)")
+
+
 class InputValueError(RaybotError):
     """A run-time input is unusable (NaN, infinite): names the variable and the simulation time."""
 

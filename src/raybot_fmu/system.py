@@ -21,6 +21,7 @@ import numpy as np
 
 from . import actuator as act
 from . import controller as ctl
+from .errors import DivergedError
 from .hydro import FilterState, HydroModel, compile_hydro, fluid_wrenches
 from .multibody import BodyState, MultibodyModel, compile_model, initial_state, joint_state, step
 from .spec import VehicleSpec
@@ -115,6 +116,9 @@ def system_step(model: SystemModel, state: SystemState, references, dt: float, j
         servo_angle = out.servo_angle
     b = state.body
     wrenches, filters = fluid_wrenches(model.hydro, t, b.r, b.q, b.v, b.w, state.filters, dt)
+    finite = np.isfinite(wrenches).all(axis=1)
+    if not finite.all():  # a finite state whose loads overflow: the run is blowing up
+        raise DivergedError(model.hydro.names[int(np.argmin(finite))], t, dt)
     body = step(model.body, b, wrenches, efforts, dt)
     return SystemState(t + dt, body, filters, actuator_state, controller_state, efforts, wrenches,
                        servo_angle, np.asarray(commands, dtype=float))

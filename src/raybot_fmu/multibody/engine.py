@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
+from ..errors import DivergedError, InputValueError
 from .kernels import NEWTON_STEPS
 from .model import BodyState, MultibodyModel
 
@@ -143,11 +144,23 @@ class _Prediction:
         return [o.copy() for o in out[3:6]] + out[6:]
 
 
+def _refuse_non_finite(model: MultibodyModel, t: float, wrenches, joint_efforts) -> None:
+    """Raise InputValueError naming the first non-finite load: '<body>.wrench[k]' or '<coordinate>.effort'."""
+    bad = np.argwhere(~np.isfinite(wrenches))
+    if bad.size:
+        i, k = bad[0]
+        raise InputValueError(f"{model.body_names[i]}.wrench[{k + 1}]", t, f"must be finite, got {wrenches[i, k]}")
+    j = int(np.argmax(~np.isfinite(joint_efforts)))
+    raise InputValueError(f"{model.coordinate_names[j]}.effort", t, f"must be finite, got {joint_efforts[j]}")
+
+
 def step(model: MultibodyModel, state: BodyState, wrenches, joint_efforts, dt: float) -> BodyState:
     """Advance all bodies by dt: wrenches (N, 6) body-frame (F, M) about each origin, efforts (n_coords,)."""
     N, h = model.n_bodies, float(dt)
     wrenches = np.asarray(wrenches, dtype=float).reshape(N, 6)
     joint_efforts = np.asarray(joint_efforts, dtype=float).reshape(model.coords.size)
+    if not (np.isfinite(wrenches).all() and np.isfinite(joint_efforts).all()):
+        _refuse_non_finite(model, state.t, wrenches, joint_efforts)
     _, mu_free, nu_added = (x.copy() for x in model.kernels.start(state.r, state.q, state.nu, wrenches,
                                                                    joint_efforts, h))
     impulse = np.zeros((N, 6))  # accumulated J^T lambda, body frame at t
@@ -201,6 +214,9 @@ def step(model: MultibodyModel, state: BodyState, wrenches, joint_efforts, dt: f
         converged = converged and vel_residual <= model.velocity_tolerance
         if stopped.any():
             after = None  # the next step starts from the plain joint rows
+    finite = np.isfinite(r_new).all(axis=1) & np.isfinite(q_new).all(axis=1) & np.isfinite(nu_new).all(axis=1)
+    if not finite.all():
+        raise DivergedError(model.body_names[int(np.argmin(finite))], state.t + h, h)
     return BodyState(
         t=state.t + h, r=r_new, q=q_new, nu=nu_new,
         acceleration=(nu_new - state.nu) / h, iterations=iterations,
