@@ -94,15 +94,20 @@ def weights(t: Tuning) -> tuple[np.ndarray, np.ndarray]:
     return Q, R
 
 
-def lqr_gains(model: AveragedModel, tuning: Tuning = Tuning()) -> np.ndarray:
-    """K (len(schedule), 2, 5) of the continuous LQR at each trim speed: K = R^-1 B^T P, P from the CARE."""
-    Q, R = weights(tuning)
+def scheduled_lqr(linear_model, schedule, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """K (len(schedule), m, n) of the continuous LQR at each trim speed: K = R^-1 B^T P, P from the CARE
+    of (A, B) = linear_model(speed)."""
     gains = []
-    for speed in tuning.schedule:
-        A, B = augmented(model, speed)
+    for speed in schedule:
+        A, B = linear_model(speed)
         P = solve_continuous_are(A, B, Q, R)
         gains.append(np.linalg.solve(R, B.T @ P))
     return np.array(gains)
+
+
+def lqr_gains(model: AveragedModel, tuning: Tuning = Tuning()) -> np.ndarray:
+    """K (len(schedule), 2, 5) of the speed-and-heading LQR at each trim speed."""
+    return scheduled_lqr(lambda speed: augmented(model, speed), tuning.schedule, *weights(tuning))
 
 
 def depth_augmented(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.ndarray]:
@@ -117,15 +122,10 @@ def depth_augmented(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.
 
 
 def depth_gains(model: AveragedModel, tuning: Tuning = Tuning()) -> np.ndarray:
-    """K_d (len(schedule), 1, 4) of the continuous LQR of the depth block at each trim speed (CARE)."""
+    """K_d (len(schedule), 1, 4) of the depth block's LQR at each trim speed."""
     Q = np.diag(1.0 / np.array([tuning.pitch_rate, tuning.pitch, tuning.depth_error, tuning.depth_integral]) ** 2)
     R = np.array([[1.0 / tuning.bend ** 2]])
-    gains = []
-    for speed in tuning.schedule:
-        A, B = depth_augmented(model, speed)
-        P = solve_continuous_are(A, B, Q, R)
-        gains.append(np.linalg.solve(R, B.T @ P))
-    return np.array(gains)
+    return scheduled_lqr(lambda speed: depth_augmented(model, speed), tuning.schedule, Q, R)
 
 
 def _scheduled(gains: np.ndarray, grid, speed):
