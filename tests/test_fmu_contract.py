@@ -22,7 +22,8 @@ from fmu_common import build, run_child, tail_vehicle
 from raybot_fmu.components import components_for, vehicle_file
 from raybot_fmu.vehicle import vehicle_names
 
-VEHICLES = (tail_vehicle(), *(["raybot_full"] if "raybot_full" in vehicle_names() else []), "pendulum")
+# raybot_dive: a derived vehicle file (base = "raybot_full"), whose FMUs find their base in the host's raybot_fmu
+VEHICLES = (tail_vehicle(), *([v for v in ("raybot_full", "raybot_dive") if v in vehicle_names()]), "pendulum")
 CASES = [(v, c.name) for v in VEHICLES for c in components_for(vehicle_file(v)[1])]
 IDS = [f"{vehicle_file(v)[1].name}-{c}" for v, c in CASES]
 
