@@ -160,8 +160,7 @@ def _depth_block(model: AveragedModel, tuning: Tuning, bend: BendServo, m, ref, 
     pitch_rate = m[7] * ca.cos(roll) - m[8] * ca.sin(roll)
     theta_f, q_f, depth_f = (y + alpha * (x - y) for x, y in ((pitch, theta_f), (pitch_rate, q_f), (-m[4], depth_f)))
     u = ca.fmin(ca.fmax(speed, tuning.schedule[0]), tuning.schedule[-1])
-    theta_trim = model.glide_offset - ca.asin(ca.fmin(ca.fmax(model.heave_rate / u, -1), 1))
-    beta_trim = model.bend_offset + (model.pitch_stiffness * theta_trim - model.pitch_moment) / (model.pitch_gain * u ** 2)
+    theta_trim, beta_trim = model.depth_trim(u)
     e_d = depth_f - ref[5]
     x_d = ca.vertcat(q_f, theta_f - theta_trim, e_d, i_d)
     raw = beta_trim - ca.mtimes(_scheduled(depth_gains(model, tuning), tuning.schedule, speed), x_d)
@@ -197,7 +196,7 @@ def controller_function(name: str, contract: Contract, model: AveragedModel, tun
     x = ca.vertcat(u_f - speed_ref, r_f, e_psi, i_u, i_psi)
     f_max = model.max_frequency * model.amplitude / amplitude  # peak shaft rate 2 pi f A <= no_load_speed
     b_max = servo_travel - amplitude
-    f_trim = math.sqrt(model.drag_coefficient / model.thrust_gain) * speed_ref / amplitude
+    f_trim = model.trim_frequency(speed_ref, amplitude)
     v_trim = ca.vertcat(f_trim, model.bias_offset + bias_ref)
     v_lo, v_hi = ca.vertcat(0, -b_max), ca.vertcat(f_max, b_max)
     dv, law_next = law(x, v_trim, v_lo, v_hi, u_f, s[COMMON_STATE:COMMON_STATE + law_state], dt)

@@ -32,6 +32,7 @@ from ..controller import REFERENCE_NAMES
 from ..spatial import quat_to_euler
 from ..system import compile_system, default_references, simulate_system
 from ..vehicle import load_vehicle
+from . import reduced
 
 REF = {name: i for i, name in enumerate(REFERENCE_NAMES)}
 
@@ -134,27 +135,10 @@ def yaw_rate_equation(theta, u, b, psi, r):
     return (u * (k_b * (b - b_0) - k_psi * psi) - r) / tau_r
 
 
-def integrate_runs(rates, x0, t: np.ndarray) -> np.ndarray:
-    """States (n_x, runs, samples) of x_dot = rates(x, k) (x: (n_x, runs); k: the sample whose inputs are
-    held over [t_k, t_k+1]) from x0 (n_x, runs), RK4: the models of the output-error fits."""
-    x = np.array(x0, dtype=float)
-    out = np.empty(x.shape + (t.size,))
-    out[..., 0] = x
-    for k in range(t.size - 1):
-        h = t[k + 1] - t[k]
-        k1 = rates(x, k)
-        k2 = rates(x + h / 2 * k1, k)
-        k3 = rates(x + h / 2 * k2, k)
-        k4 = rates(x + h * k3, k)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out[..., k + 1] = x
-    return out
-
-
 def simulate_yaw(theta, t, u, b, r0, psi0) -> np.ndarray:
     """psi (runs, samples) of the yaw law under measured u, b (runs, samples), held over each sample (RK4)."""
     rates = lambda y, k: np.array([yaw_rate_equation(theta, u[:, k], b[:, k], y[1], y[0]), y[0]])
-    return integrate_runs(rates, [r0, psi0], t)[1]
+    return reduced.integrate(rates, [r0, psi0], t)[1]
 
 
 def fit_yaw(runs: list[dict], tau_min: float) -> tuple[dict[str, float], dict[str, float]]:
@@ -194,7 +178,7 @@ def depth_rates(coef, u, beta, x):
 
 def simulate_depth(coef, t, u, beta, x0) -> np.ndarray:
     """(q, theta, depth) (3, runs, samples) of the depth law under measured u, beta (runs, samples) from x0 (RK4)."""
-    return integrate_runs(lambda x, k: depth_rates(coef, u[:, k], beta[:, k], x), x0, t)
+    return reduced.integrate(lambda x, k: depth_rates(coef, u[:, k], beta[:, k], x), x0, t)
 
 
 def depth_trajectory(coefficients: dict[str, float], run: dict) -> np.ndarray:

@@ -65,15 +65,21 @@ class AveragedModel:
 
     def trim(self, speed: float) -> tuple[float, float]:
         """(f, b) holding speed u straight: a (f A)^2 = d u^2, b = b_0."""
-        return math.sqrt(self.drag_coefficient / self.thrust_gain) * speed / self.amplitude, self.bias_offset
+        return self.trim_frequency(speed), self.bias_offset
+
+    def trim_frequency(self, speed, amplitude=None):
+        """f holding speed u at amplitude A (default: the model's): f = sqrt(d / a) u / A; u, A floats or CasADi."""
+        return math.sqrt(self.drag_coefficient / self.thrust_gain) * speed / (self.amplitude if amplitude is None
+                                                                              else amplitude)
 
     @property
     def has_depth(self) -> bool:
         return self.pitch_gain is not None
 
-    def depth_trim(self, speed: float) -> tuple[float, float]:
-        """(theta, beta) holding depth at speed u: u sin(theta - theta_0) + w_0 = 0 and q_dot = 0."""
-        theta = self.glide_offset - math.asin(max(-1.0, min(1.0, self.heave_rate / speed)))
+    def depth_trim(self, speed):
+        """(theta, beta) holding depth at speed u: u sin(theta - theta_0) + w_0 = 0 and q_dot = 0 (u a float or
+        CasADi: the designs' scheduled trim)."""
+        theta = self.glide_offset - ca.asin(ca.fmin(ca.fmax(self.heave_rate / speed, -1.0), 1.0))
         beta = self.bend_offset + (self.pitch_stiffness * theta - self.pitch_moment) / (self.pitch_gain * speed ** 2)
         return theta, beta
 
@@ -148,15 +154,26 @@ def linearize_depth(model: AveragedModel, speed: float) -> tuple[np.ndarray, np.
     return np.array(A), np.array(B)
 
 
+def integrate(rates, x0, t: np.ndarray) -> np.ndarray:
+    """States (*x0.shape, samples) of x_dot = rates(x, k) (k: the sample whose inputs are held over
+    [t_k, t_k+1]) from x0 at t[0], classical RK4 (x0 e.g. (n_x,) or (n_x, runs): several runs at once)."""
+    x = np.array(x0, dtype=float)
+    out = np.empty(x.shape + (t.size,))
+    out[..., 0] = x
+    for k in range(t.size - 1):
+        h = t[k + 1] - t[k]
+        k1 = rates(x, k)
+        k2 = rates(x + h / 2 * k1, k)
+        k3 = rates(x + h / 2 * k2, k)
+        k4 = rates(x + h * k3, k)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[..., k + 1] = x
+    return out
+
+
 def simulate(model: AveragedModel, x0, inputs, dt: float, F: ca.Function | None = None) -> np.ndarray:
     """States (n+1, n_x) of the averaged model (or of F, e.g. depth_dynamics) under inputs (n, 2) held over dt, RK4."""
     F = dynamics(model) if F is None else F
-    xs = [np.asarray(x0, dtype=float)]
-    for v in np.asarray(inputs, dtype=float):
-        x = xs[-1]
-        k1 = np.array(F(x, v)).ravel()
-        k2 = np.array(F(x + dt / 2 * k1, v)).ravel()
-        k3 = np.array(F(x + dt / 2 * k2, v)).ravel()
-        k4 = np.array(F(x + dt * k3, v)).ravel()
-        xs.append(x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
-    return np.array(xs)
+    inputs = np.asarray(inputs, dtype=float)
+    rates = lambda x, k: np.array(F(x, inputs[k])).ravel()
+    return integrate(rates, x0, dt * np.arange(len(inputs) + 1)).T
