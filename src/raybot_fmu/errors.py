@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class RaybotError(Exception):
     """Base of all errors raised for a user's input (not for programming errors)."""
@@ -33,3 +35,14 @@ class InputValueError(RaybotError):
     def __init__(self, variable: str, time: float, message: str):
         self.variable, self.time, self.message = variable, time, message
         super().__init__(f"input '{variable}' at t = {time:.6g} s: {message}")
+
+
+def refuse_non_finite(names, time: float, arrays: dict) -> None:
+    """Raise InputValueError for the first NaN/inf entry of arrays {name: (rows, k)}, row i called names[i]:
+    '<names[i]>.<name>[j]' (j from 1; no index when k = 1). Returns when every entry is finite."""
+    for name, value in arrays.items():
+        bad = np.argwhere(~np.isfinite(value))
+        if bad.size:
+            row, k = bad[0]
+            index = f"[{k + 1}]" if value.shape[1] > 1 else ""
+            raise InputValueError(f"{names[row]}.{name}{index}", float(time), f"must be finite, got {value[row, k]}")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputValueError
+from ..errors import InputValueError, refuse_non_finite
 from ..multibody.kernels import Kernel, KeepsCompiled, compiled
 from ..spatial import quat_normalize
 from .added_mass import added_mass_coriolis
@@ -137,14 +137,8 @@ def _check_finite(model: HydroModel, t, arrays: dict) -> None:
     """Raise InputValueError naming the first NaN/inf entry, as '<body>.<name>[k]' (k from 1)."""
     if not np.isfinite(t):
         raise InputValueError("time", float("nan"), f"must be finite, got {t}")
-    if np.isfinite(np.concatenate(list(arrays.values()), axis=1)).all():
-        return
-    for name, value in arrays.items():
-        if not np.all(np.isfinite(value)):
-            body, k = np.argwhere(~np.isfinite(value))[0]
-            index = f"[{k + 1}]" if value.shape[1] > 1 else ""
-            raise InputValueError(f"{model.names[body]}.{name}{index}", float(t),
-                                  f"must be finite, got {value[body, k]}")
+    if not np.isfinite(np.concatenate(list(arrays.values()), axis=1)).all():
+        refuse_non_finite(model.names, t, arrays)
 
 
 def _up(q):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-from ..errors import DivergedError, InputValueError
+from ..errors import DivergedError, refuse_non_finite
 from .kernels import NEWTON_STEPS
 from .model import BodyState, MultibodyModel
 
@@ -144,23 +144,14 @@ class _Prediction:
         return [o.copy() for o in out[3:6]] + out[6:]
 
 
-def _refuse_non_finite(model: MultibodyModel, t: float, wrenches, joint_efforts) -> None:
-    """Raise InputValueError naming the first non-finite load: '<body>.wrench[k]' or '<coordinate>.effort'."""
-    bad = np.argwhere(~np.isfinite(wrenches))
-    if bad.size:
-        i, k = bad[0]
-        raise InputValueError(f"{model.body_names[i]}.wrench[{k + 1}]", t, f"must be finite, got {wrenches[i, k]}")
-    j = int(np.argmax(~np.isfinite(joint_efforts)))
-    raise InputValueError(f"{model.coordinate_names[j]}.effort", t, f"must be finite, got {joint_efforts[j]}")
-
-
 def step(model: MultibodyModel, state: BodyState, wrenches, joint_efforts, dt: float) -> BodyState:
     """Advance all bodies by dt: wrenches (N, 6) body-frame (F, M) about each origin, efforts (n_coords,)."""
     N, h = model.n_bodies, float(dt)
     wrenches = np.asarray(wrenches, dtype=float).reshape(N, 6)
     joint_efforts = np.asarray(joint_efforts, dtype=float).reshape(model.coords.size)
     if not (np.isfinite(wrenches).all() and np.isfinite(joint_efforts).all()):
-        _refuse_non_finite(model, state.t, wrenches, joint_efforts)
+        refuse_non_finite(model.body_names, state.t, {"wrench": wrenches})
+        refuse_non_finite(model.coordinate_names, state.t, {"effort": joint_efforts[:, None]})
     _, mu_free, nu_added = (x.copy() for x in model.kernels.start(state.r, state.q, state.nu, wrenches,
                                                                    joint_efforts, h))
     impulse = np.zeros((N, 6))  # accumulated J^T lambda, body frame at t
