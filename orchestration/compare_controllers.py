@@ -51,7 +51,7 @@ def main() -> None:
         print(f"\n## {label}", flush=True)
         pid = os.fork()
         if pid == 0:
-            cli(["cil", str(fmu), "--vehicle", args.vehicle, "--out", str(args.out / label)])
+            cli(["cil", args.vehicle, str(fmu), "--out", str(args.out / label)])
         _, status = os.waitpid(pid, 0)
         print(f"exit status {os.waitstatus_to_exitcode(status)}", flush=True)
     sys.exit(0)

@@ -1,6 +1,6 @@
 """Seed Fig. 5: passive glides of the ballasted full ray over a range of trims.
 
-`python orchestration/fig5_glide.py [--out DIR]` = `raybot-fmu glide --vehicle raybot_full ...` with a finer
+`python orchestration/fig5_glide.py [--out DIR]` = `raybot-fmu glide raybot_full ...` with a finer
 ballast grid (24 s glides, the last 4 s averaged), reaching past the last steady trim (~9 cm).
 """
 
@@ -9,5 +9,5 @@ import sys
 from raybot_fmu.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["glide", "--vehicle", "raybot_full", "--ballast-x", "0,0.02,0.04,0.06,0.07,0.08,0.09,0.1,0.11,0.12",
+    sys.exit(main(["glide", "raybot_full", "--ballast-x", "0,0.02,0.04,0.06,0.07,0.08,0.09,0.1,0.11,0.12",
                    *sys.argv[1:]]))

@@ -52,34 +52,43 @@ BAD_ARGUMENTS = [
     (["build", "pendulum", "--out", "{file}"], "exists and is not a folder"),
     (["build", "pendulum", "--out", "{tmp}/b", "--step-size", "-0.1"], "must be positive, got '-0.1'"),
     (["build", "pendulum", "--out", "{tmp}/b", "--step-size", "100"], "more than 10000 internal steps of 0.001 s"),
+    (["design", "lqr", "raybot_tail", "--out", "{file}"], "exists and is not a folder"),
+    (["design", "lqr"], "design: the following arguments are required: vehicle"),
+    (["design", "pid", "raybot_tail"], "invalid choice: 'pid'"),
+    (["design", "lqr", "raybot_tail", "--vehicle", "raybot_full"], "two vehicles, 'raybot_tail' and --vehicle"),
     (["design", "lqr", "--vehicle", "raybot_tail", "--out", "{tmp}/no/x.casadi"], "the folder '{tmp}/no' of"),
-    (["design", "lqr", "--vehicle", "raybot_tail", "--out", "{tmp}"], "is a folder, not a file name"),
-    (["design", "pid", "--vehicle", "raybot_tail", "--out", "x"], "invalid choice: 'pid'"),
+    (["cil", "raybot_tail", "{tmp}/missing.fmu"], "cil: '{tmp}/missing.fmu': no such file"),
+    (["cil", "raybot_tail"], "cil: the controller FMU is missing"),
+    (["cil", "raybot_tail", "{file}", "--out", "{file}"], "exists and is not a folder"),
     (["cil", "{tmp}/missing.fmu", "--vehicle", "raybot_tail"], "missing.fmu': no such file"),
-    (["cil", "{file}", "--vehicle", "raybot_tail", "--jobs", "0"], "must be at least 1, got '0'"),
+    (["cil", "raybot_tail", "{file}", "--jobs", "0"], "must be at least 1, got '0'"),
     (["simulate", "{tmp}/missing.ssp"], "missing.ssp: no such file"),
+    (["simulate", "{ssp}", "--out", "{file}"], "exists and is not a folder"),
     (["simulate", "{ssp}", "--out", "{tmp}/no/x.csv"], "the folder '{tmp}/no' of"),
     (["simulate", "{ssp}", "--step-size", "0"], "must be positive, got '0'"),
     (["simulate", "{ssp}", "--stop-time", "inf"], "must be finite, got 'inf'"),
-    (["simulate", "{ssp}", "--stop-time", "10", "--step-size", "1e-300", "--out", "{tmp}/x.csv"],
+    (["simulate", "{ssp}", "--stop-time", "10", "--step-size", "1e-300", "--out", "{tmp}/o"],
      "step size: 1e-300 s makes 1e+301 communication steps over 10 s, more than the bound 10000000"),
-    (["simulate", "{ssp}", "--order", "dynamics", "--out", "{tmp}/x.csv"], "must list each component once"),
+    (["simulate", "{ssp}", "--order", "dynamics", "--out", "{tmp}/o"], "must list each component once"),
     (["simulate", "{ssp}", "--parameters", "{tmp}/missing.ssv"], "missing.ssv': no such file"),
-    (["simulate", "{ssp}", "--parameters", "{file}", "--out", "{tmp}/x.csv"], "not well-formed XML"),
+    (["simulate", "{ssp}", "--parameters", "{file}", "--out", "{tmp}/o"], "not well-formed XML"),
     (["swim", "pendulum"], "pendulum: has no tail ([actuator]) to swim with"),
     (["swim", "raybot_tail", "--stop-time", "0"], "must be positive, got '0'"),
     (["swim", "raybot_tail", "--out", "{file}"], "exists and is not a folder"),
     (["swim", "raybot_tail", "--stop-time", "1", "--step-size", "20"], "holds fewer than 10 communication steps"),
     (["sweep", "tailbeat", "--freqs", "0,1"], "argument --freqs: must be positive, got '0'"),
     (["sweep", "tailbeat", "--freqs", "a,1"], "expected a number, got 'a'"),
-    (["sweep", "tailbeat", "--window", "30"], "--window 30 s is longer than --duration 20 s"),
+    (["sweep", "tailbeat", "--window", "40"], "--window 40 s is longer than --stop-time 30 s"),
+    (["sweep", "tailbeat", "--stop-time", "5"], "--window 10 s is longer than --stop-time 5 s"),
+    (["sweep", "tailbeat", "raybot_tail", "--out", "{file}"], "exists and is not a folder"),
     (["sweep", "tailbeat", "--jobs", "0"], "must be at least 1"),
     (["glide", "--ballast-x", "nan"], "must be finite, got 'nan'"),
+    (["glide", "--stop-time", "-1"], "must be positive, got '-1'"),
     (["glide", "--duration", "-1"], "must be positive, got '-1'"),
     (["maneuvers", "--names", "loop"], "--names: unknown manoeuvre 'loop' (known: straight, turn, dive)"),
     (["docs", "nothing"], "invalid choice: 'nothing'"),
     (["fly"], "invalid choice: 'fly'"),
-    ([], "the following arguments are required: command"),
+    ([], "the following arguments are required: COMMAND"),
 ]
 
 
@@ -92,7 +101,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, ssp
     status = cli.main([a.format(**fill) for a in args])
     assert fragment.format(**fill) in one_error_line(capsys, status)
     assert master.FMUS_LOADED[0] == loaded  # refused before any FMU binary was loaded
-    assert not list(tmp_path.glob("b")) and not list(tmp_path.glob("*.csv*"))  # nothing written
+    assert not list(tmp_path.glob("b")) and not list(tmp_path.rglob("*.csv*"))  # nothing written
 
 
 # ---- a corpus of malformed SSPs, generated from the good one ---------------------------------------------
@@ -175,10 +184,10 @@ def test_malformed_ssp_is_one_line_naming_file_element_and_what(tmp_path, capsys
         _rewrite(ssp, bad, **edits)
     before = set(tmp_path.parent.iterdir())
     loaded = master.FMUS_LOADED[0]
-    status = cli.main(["simulate", str(bad), "--out", str(tmp_path / "x.csv")])
+    status = cli.main(["simulate", str(bad), "--out", str(tmp_path / "o")])
     line = one_error_line(capsys, status)
     assert line.startswith(f"raybot-fmu: error: {bad}: ") and fragment in line, line
-    assert master.FMUS_LOADED[0] == loaded and not (tmp_path / "x.csv").exists()
+    assert master.FMUS_LOADED[0] == loaded and not list(tmp_path.rglob("*.csv*"))
     assert set(tmp_path.parent.iterdir()) == before  # nothing written beside the work folder
     assert list(work.iterdir()) == []  # the master's temporary folder (if any) is gone
 
@@ -216,10 +225,10 @@ def test_killed_master_leaves_no_temp_folder_and_streams_its_csv(tmp_path, ssp, 
     removed, the exit status is 128 + the signal and the partial CSV is not left behind."""
     work = tmp_path / "tmp"
     work.mkdir()
-    out = tmp_path / "long.csv"
+    out = tmp_path / "o" / "simulate.csv"
     env = dict(os.environ, TMPDIR=str(work))
     child = subprocess.Popen([sys.executable, "-m", "raybot_fmu.cli", "simulate", str(ssp), "--stop-time", "600",
-                              "--out", str(out), "--no-progress"], env=env, stderr=subprocess.PIPE, text=True)
+                              "--out", str(out.parent), "--no-progress"], env=env, stderr=subprocess.PIPE, text=True)
     part = out.with_name(out.name + ".part")
     deadline = time.monotonic() + 120
     while not (part.exists() and part.stat().st_size > 20_000) and time.monotonic() < deadline:

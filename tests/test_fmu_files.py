@@ -2,7 +2,7 @@
 
 The SSD and SSV of every shipped vehicle and the port tables are regenerated from the port
 declarations and compared with the committed files (regenerate with `raybot-fmu docs ssp` and
-`raybot-fmu docs ports --out docs/fmu-ports.md`); they must be valid against the SSP 1.0 schemas
+`raybot-fmu docs ports --out docs`); they must be valid against the SSP 1.0 schemas
 shipped with fmpy, connect every consumed signal with matching units, and carry the vehicle's values.
 """
 
@@ -42,7 +42,7 @@ def test_no_stale_vehicle_folders_under_ssp():
 
 def test_port_docs_are_up_to_date():
     assert (ROOT / "docs" / "fmu-ports.md").read_text() == port_docs(SHIPPED), \
-        "docs/fmu-ports.md is out of date: run `raybot-fmu docs ports --out docs/fmu-ports.md`"
+        "docs/fmu-ports.md is out of date: run `raybot-fmu docs ports --out docs`"
 
 
 @pytest.mark.parametrize("vehicle", [*SHIPPED, str(TAIL_TEST)])
@@ -111,10 +111,10 @@ def test_cli_build_and_simulate(tmp_path_factory, tmp_path):
     _, spec = vehicle_file(vehicle)
     written = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert written == sorted([f"{c.model}.fmu" for c in components_for(spec)] + [f"{spec.name}.ssp"])
-    out = tmp_path / "results.csv"
+    out = tmp_path / "results" / "simulate.csv"
     done = cli("simulate", str(tmp_path / "out" / f"{spec.name}.ssp"), "--stop-time", "0.04", "--step-size",
                 str(2 * spec.solver.time_step), "--output-interval", str(4 * spec.solver.time_step),
-                "--out", str(out), "--no-progress", cache=cache)
+                "--out", str(out.parent), "--no-progress", cache=cache)
     assert done.returncode == 0, done.stderr
     assert "real-time factor" in done.stdout
     with open(out) as f:

@@ -1,4 +1,5 @@
-"""The `raybot-fmu` command line: one subcommand per job; user mistakes end in one clear line."""
+"""The `raybot-fmu` command line: one subcommand per job, one style (the vehicle positional, `--out DIR` a folder,
+`--stop-time`, `--step-size`, `--progress/--no-progress`); user mistakes end in one clear line."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def _run(args) -> int:
     out = simulate_system(model, args.stop_time, dt, record_every=every)
     wall = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
-    csv = args.out / f"{spec.name}.csv"
+    csv = args.out / "run.csv"
     columns, names = [out["time"]], ["time"]
     for i, body in enumerate(model.body.body_names):
         for key, labels in (("r", ("x", "y", "z")), ("q", ("qw", "qx", "qy", "qz"))):
@@ -43,7 +44,7 @@ def _run(args) -> int:
         columns.append(out["eta"][:, k])
         names.append(f"{coord}.angle")
     np.savetxt(csv, np.column_stack(columns), delimiter=",", header=",".join(names), comments="")
-    png = plot_run(out, model, args.out / f"{spec.name}.png")
+    png = plot_run(out, model, args.out / "run.png")
     print(f"{spec.name}: {len(model.body.body_names)} bodies, {len(model.body.joint_names)} joints, "
           f"simulated {args.stop_time:g} s at dt = {dt:g} s in {wall:.2f} s "
           f"(real-time factor {args.stop_time / wall:.2f})")
@@ -124,7 +125,7 @@ def _design(args) -> int:
     """Write a CasADi controller design (LQR or MPC) of a vehicle as a .casadi file."""
     from .control import write_design
 
-    out = write_design(args.kind, args.vehicle, args.out)
+    out = write_design(args.kind, args.vehicle, _out_file(args, f"{args.kind}.casadi"))
     print(f"wrote the {args.kind} design of {args.vehicle} to {out} ({out.stat().st_size} bytes)")
     return 0
 
@@ -176,9 +177,8 @@ def _cil(args) -> int:
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
     results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build)
     print(table(results, skipped))
-    if args.out is not None:
-        paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
-        print(f"wrote {len(paths)} plots to {args.out}")
+    paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
+    print(f"wrote {len(paths)} plots to {args.out}")
     return 0 if all(r.passed for r in results) else 1
 
 
@@ -205,9 +205,10 @@ def _simulate(args) -> int:
     order = args.order.split(",") if args.order else None
     if not args.ssp.endswith(".ssp"):
         print(f"{args.ssp}: the {args.build} build")
-    main_simulate(_system_ssp(args.ssp, args.build), args.stop_time, args.step_size, args.out, order=order,
+    csv = _out_file(args, "simulate.csv")
+    main_simulate(_system_ssp(args.ssp, args.build), args.stop_time, args.step_size, csv, order=order,
                   jacobi=args.jacobi, parameters=args.parameters, output_interval=args.output_interval,
-                  progress=False if args.no_progress else None)
+                  progress=args.progress)
     return 0
 
 
@@ -221,8 +222,9 @@ def _docs(args) -> int:
         if args.out is None:
             sys.stdout.write(text)
         else:
-            args.out.write_text(text)
-            print(f"wrote {args.out}")
+            path = _out_file(args, "fmu-ports.md")
+            path.write_text(text)
+            print(f"wrote {path}")
         return 0
     root = args.out or Path("ssp")
     for name in vehicle_names():
@@ -247,8 +249,7 @@ def _swim(args) -> int:
         raise RaybotError(f"--stop-time {args.stop_time:g} s: its last half, where the swim is measured, holds fewer "
                           f"than 10 communication steps of {args.step_size:g} s")
     with np.errstate(invalid="ignore", divide="ignore"):  # a too short run: refused below, in one line
-        s = swim(args.vehicle, args.stop_time, args.step_size, args.out, progress=None if args.progress else False,
-                 build=args.build)
+        s = swim(args.vehicle, args.stop_time, args.step_size, args.out, progress=args.progress, build=args.build)
     if not math.isfinite(s["cruise_speed_m_s"]):
         raise RaybotError(f"--stop-time {args.stop_time:g} s is too short to measure a swim (no mean speed over "
                           "its last half)")
@@ -322,14 +323,43 @@ def _out_folder(text: str) -> Path:
     return path
 
 
-def _out_file(text: str) -> Path:
-    """An output file (argparse type): not a folder, in a folder that exists (checked before any run)."""
-    path = Path(text)
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f"'{text}' is a folder, not a file name")
-    if not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"the folder '{path.parent}' of '{text}' does not exist")
-    return path
+def _out_folder_or(suffix: str):
+    """argparse type of --out: a folder (as _out_folder), or (deprecated) a file name ending in `suffix`, which
+    must not be a folder and must be in a folder that exists (checked before any run)."""
+    def check(text: str) -> Path:
+        path = Path(text)
+        if path.suffix != suffix:
+            return _out_folder(text)
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"'{text}' is a folder, not a file name")
+        if not path.parent.is_dir():
+            raise argparse.ArgumentTypeError(f"the folder '{path.parent}' of '{text}' does not exist")
+        return path
+    return check
+
+
+def _out_file(args, name: str) -> Path:
+    """The file a command writes: DIR/<name> of --out DIR (created), or the deprecated --out FILE as given."""
+    if args.out.suffix == Path(name).suffix:
+        return args.out
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args.out / name
+
+
+def _note(text: str) -> None:
+    print(f"raybot-fmu: note: {text}", file=sys.stderr)
+
+
+class _Deprecated(argparse.Action):
+    """An old spelling of an option: stores its value into the new option's `dest`; main() prints a note."""
+
+    def __init__(self, option_strings, dest, instead: str, **kwargs):
+        super().__init__(option_strings, dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kwargs)
+        self.instead = instead
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.notes = [*getattr(namespace, "notes", []), f"{option_string} is deprecated: {self.instead}"]
 
 
 def _in_file(text: str) -> Path:
@@ -341,8 +371,8 @@ def _in_file(text: str) -> Path:
 
 
 def _check_window(args) -> None:
-    if args.window > args.duration:
-        raise RaybotError(f"--window {args.window:g} s is longer than --duration {args.duration:g} s")
+    if args.window > args.stop_time:
+        raise RaybotError(f"--window {args.window:g} s is longer than --stop-time {args.stop_time:g} s")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -360,8 +390,8 @@ def _sweep(args) -> int:
     from .experiments.tailbeat import COLUMNS, sweep_tailbeat, write_sweep
 
     _check_window(args)
-    rows = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.duration, args.window, args.step_size,
-                          args.jobs)
+    rows = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.stop_time, args.window, args.step_size,
+                          args.jobs, progress=args.progress)
     csv, png = write_sweep(rows, args.out, args.vehicle)
     print(format_rows(rows, COLUMNS))
     print(f"wrote {csv} and {png}")
@@ -374,8 +404,8 @@ def _glide(args) -> int:
     from .experiments.runner import format_rows
 
     _check_window(args)
-    rows = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.duration, args.window,
-                       args.step_size, args.jobs)
+    rows = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.stop_time, args.window,
+                       args.step_size, args.jobs, progress=args.progress)
     csv, png = write_glide(rows, args.out, args.vehicle)
     print(format_rows(rows, COLUMNS))
     print(f"wrote {csv} and {png}")
@@ -390,15 +420,71 @@ def _maneuvers(args) -> int:
     unknown = [n for n in args.names if n not in MANEUVERS]
     if unknown:
         raise RaybotError(f"--names: unknown manoeuvre '{unknown[0]}' (known: {', '.join(MANEUVERS)})")
-    results = run_maneuvers(args.vehicle, args.duration, args.step_size, args.names, args.jobs)
+    results = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs,
+                            progress=args.progress)
     for path in write_maneuvers(results, args.out):
         print(f"wrote {path}")
     return 0
 
 
+DESCRIPTION = ("Simulate biomimetic underwater vehicles (the electric-ray robot RayBot: rigid bodies, impulse-based "
+               "joints, hydrodynamic loads, a tendon-driven tail and its controller) monolithically, or as FMI 2.0 "
+               "co-simulation FMUs wired by an SSP.")
+
+GUIDE = """\
+a VEHICLE is a shipped vehicle's name or a vehicle file (.toml, docs/vehicle-format.md); shipped:
+  {names}.
+Every command writes into --out DIR (a folder, created; default out/), files named by the command;
+progress bars show when stdout is a terminal (--progress/--no-progress); a mistake ends in one line
+'raybot-fmu: error: ...' and exit status 2. Each command's options: raybot-fmu COMMAND --help.
+
+typical workflow:
+  raybot-fmu run double_pendulum --stop-time 3       # the physics alone, no FMI: out/run.csv, out/run.png
+  raybot-fmu build raybot_tail --out fmus/raybot_tail  # 4 FMUs and raybot_tail.ssp (native C build)
+  raybot-fmu simulate fmus/raybot_tail/raybot_tail.ssp --stop-time 5   # our FMI master: out/simulate.csv
+  raybot-fmu swim raybot_full --stop-time 10         # the main job, FMUs built on demand: out/swim.csv, .png
+  raybot-fmu sweep tailbeat raybot_tail --freqs 1,2,3  # seed Fig. 10: out/tailbeat_sweep.csv, .png
+"""
+
+
+def _settle(args) -> None:
+    """After parsing: the deprecated `--vehicle V` (and cil's old order CONTROLLER --vehicle V) into the
+    positional vehicle, the vehicle's default, cil's controller file, the progress default (stdout is a terminal).
+    Raises RaybotError before any deprecation note is printed."""
+    if "vehicle_option" in args:
+        if args.command == "cil" and args.controller is None:  # cil CONTROLLER.fmu --vehicle V
+            args.controller, args.vehicle = args.vehicle, None
+        if args.vehicle is not None and args.vehicle != args.vehicle_option:
+            raise RaybotError(f"{args.command}: two vehicles, '{args.vehicle}' and --vehicle {args.vehicle_option}: "
+                              f"give the vehicle once, positionally")
+        args.vehicle = args.vehicle_option
+    if "vehicle_default" in args and args.vehicle is None:
+        if args.vehicle_default is _REQUIRED:
+            raise RaybotError(f"{args.command}: the following arguments are required: vehicle")
+        args.vehicle = args.vehicle_default
+    if args.command == "cil":
+        if args.controller is None:
+            raise RaybotError("cil: the controller FMU is missing (raybot-fmu cil VEHICLE CONTROLLER.fmu)")
+        if not Path(args.controller).is_file():
+            raise RaybotError(f"cil: '{args.controller}': no such file")
+    if getattr(args, "progress", False) is None:
+        args.progress = sys.stdout.isatty()
+    if "out_legacy" in args and args.out is not None and args.out.suffix == args.out_legacy:
+        args.notes = [*getattr(args, "notes", []), f"--out {args.out}: a file name is deprecated, --out names a "
+                      f"folder (the file is named by the command)"]
+
+
+_REQUIRED = object()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="raybot-fmu", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    from importlib.metadata import version
+    from .vehicle import vehicle_names
+
+    parser = _Parser(prog="raybot-fmu", description=DESCRIPTION, epilog=GUIDE.format(names=", ".join(vehicle_names())),
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"raybot-fmu {version('raybot_fmu')}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def builds(parser, what="the FMUs"):
         from .fmi.build import BUILDS, default_build
@@ -407,17 +493,44 @@ def build_parser() -> argparse.ArgumentParser:
                                  f"is found) or pythonfmu (the reference build, needs this Python); "
                                  f"default here: {default_build()}")
 
+    def vehicle(p, default=_REQUIRED, shown=None, deprecated=True):
+        """The vehicle, positional; `--vehicle V` its deprecated spelling where a command took that before."""
+        if default is _REQUIRED and not deprecated:
+            p.add_argument("vehicle", metavar="VEHICLE", help="a shipped vehicle's name or a vehicle file (.toml)")
+            return
+        p.add_argument("vehicle", nargs="?", default=None, metavar="VEHICLE",
+                       help="a shipped vehicle's name or a vehicle file (.toml)"
+                            + ("" if default is _REQUIRED else f"; default {shown or default}"))
+        p.add_argument("--vehicle", dest="vehicle_option", action=_Deprecated, instead="give the vehicle positionally")
+        p.set_defaults(vehicle_default=default)
+
+    def out(p, writes, legacy=None, default=Path("out")):
+        p.add_argument("--out", type=_out_folder if legacy is None else _out_folder_or(legacy), default=default,
+                       metavar="DIR", help="output folder, created" + (f" (default {default}/)" if default else "")
+                                           + f"; writes {writes}")
+        if legacy is not None:
+            p.set_defaults(out_legacy=legacy)
+
+    def stop_time(p, default, what="simulated time", deprecated=False):
+        p.add_argument("--stop-time", type=_positive, default=default, help=f"{what} [s] (default {default:g})")
+        if deprecated:
+            p.add_argument("--duration", dest="stop_time", type=_positive, action=_Deprecated, instead="use --stop-time")
+
+    def progress(p):
+        p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                       help="a progress bar on stderr (default: when stdout is a terminal)")
+
     run = sub.add_parser("run", help="simulate a vehicle monolithically; summary, CSV and plot")
-    run.add_argument("vehicle", help="a shipped vehicle's name or a path to a vehicle file (.toml)")
-    run.add_argument("--stop-time", type=_positive, default=5.0, help="simulated time [s] (default 5)")
+    vehicle(run, deprecated=False)
+    stop_time(run, 5.0)
     run.add_argument("--step-size", type=_positive, default=None, help="time step [s] (default: the vehicle's)")
     run.add_argument("--output-interval", type=_positive, default=0.01, help="sampling of the outputs [s]")
-    run.add_argument("--out", type=_out_folder, default=Path("out"), help="output folder (default ./out)")
+    out(run, "run.csv and run.png")
     run.set_defaults(handler=_run)
 
     build = sub.add_parser("build", help="write the vehicle's FMI co-simulation FMUs and its .ssp")
-    build.add_argument("vehicle", help="a shipped vehicle's name or a path to a vehicle file (.toml)")
-    build.add_argument("--out", type=_out_folder, required=True, help="output folder")
+    vehicle(build, deprecated=False)
+    out(build, "<Model>.fmu for each FMU and <vehicle>.ssp")
     build.add_argument("--stop-time", type=_positive, default=10.0, help="DefaultExperiment stop time [s] (default 10)")
     build.add_argument("--step-size", type=_positive, default=None,
                        help="DefaultExperiment step [s] (default: the largest internal step)")
@@ -437,16 +550,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     design = sub.add_parser("design", help="write a CasADi controller design (lqr | mpc) of a vehicle (.casadi)")
     design.add_argument("kind", choices=("lqr", "mpc"))
-    design.add_argument("--vehicle", required=True, help="a shipped vehicle's name or a .toml with an identified model")
-    design.add_argument("--out", type=_out_file, required=True, help="the .casadi file to write")
+    vehicle(design)
+    out(design, "lqr.casadi or mpc.casadi", legacy=".casadi")
     design.set_defaults(handler=_design)
 
     cil = sub.add_parser("cil", help="controller-in-the-loop scenario suite of a controller FMU in the plant SSP")
-    cil.add_argument("controller", type=_in_file,
+    vehicle(cil)
+    cil.add_argument("controller", nargs="?", default=None, metavar="CONTROLLER.fmu",
                      help="the controller FMU (FMI 2.0 co-simulation, the vehicle's contract)")
-    cil.add_argument("--vehicle", required=True, help="a shipped vehicle's name or a vehicle file (.toml)")
     cil.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: the whole suite)")
-    cil.add_argument("--out", type=_out_folder, default=Path("cil"), help="folder of the plots (default ./cil)")
+    out(cil, "cil_<scenario>.png")
     cil.add_argument("--jobs", type=_count, default=2, help="scenarios run in parallel (default 2)")
     builds(cil, "the plant's FMUs")
     cil.set_defaults(handler=_cil)
@@ -456,60 +569,62 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--stop-time", type=_positive, default=None, help="[s] (default: the DefaultExperiment's)")
     simulate.add_argument("--step-size", type=_positive, default=None,
                           help="communication step H [s] (default: the DefaultExperiment's)")
-    simulate.add_argument("--out", type=_out_file, default=Path("results.csv"), help="CSV file (default results.csv)")
+    out(simulate, "simulate.csv", legacy=".csv")
     simulate.add_argument("--output-interval", type=_positive, default=None, help="CSV row interval [s] (default H)")
     simulate.add_argument("--jacobi", action="store_true", help="Jacobi instead of Gauss-Seidel exchange")
     simulate.add_argument("--order", default=None,
                           help="Gauss-Seidel order, comma-separated component names (default: the SSD's order)")
     simulate.add_argument("--parameters", type=_in_file, default=None, help="a user .ssv applied after the .ssp's")
-    simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
+    progress(simulate)
     builds(simulate, "a vehicle's FMUs")
     simulate.set_defaults(handler=_simulate)
 
     swim = sub.add_parser("swim", help="the main job: a steady swim through the vehicle's SSP with our master")
-    swim.add_argument("vehicle", nargs="?", default="raybot_full", help="vehicle (default raybot_full)")
-    swim.add_argument("--stop-time", type=_positive, default=10.0, help="simulated time [s] (default 10)")
+    swim.add_argument("vehicle", nargs="?", default="raybot_full", metavar="VEHICLE",
+                      help="a shipped vehicle's name or a vehicle file (.toml); default raybot_full")
+    stop_time(swim, 10.0)
     swim.add_argument("--step-size", type=_positive, default=None, help="communication step [s] (default: the SSP's)")
-    swim.add_argument("--out", type=_out_folder, default=Path("out"), help="output folder (default ./out)")
-    swim.add_argument("--progress", action="store_true", help="force the progress bar on")
+    out(swim, "swim.csv and swim.png")
+    progress(swim)
     builds(swim)
     swim.set_defaults(handler=_swim)
 
-    def experiment(parent, name, help_text, handler, vehicle, vehicle_help=None):
+    def experiment(parent, name, help_text, handler, default, writes, stop, shown=None):
         p = parent.add_parser(name, help=help_text)
-        p.add_argument("--vehicle", default=vehicle, help=f"vehicle (default {vehicle_help or vehicle})")
-        p.add_argument("--out", type=_out_folder, default=Path("out"), help="output folder (default ./out)")
+        vehicle(p, default, shown)
+        out(p, writes)
+        stop_time(p, stop, f"simulated time per {name.removesuffix('s')} run", deprecated=True)
         p.add_argument("--step-size", type=_positive, default=2e-3, help="time step [s] (default 0.002)")
         p.add_argument("--jobs", type=_count, default=None, help="parallel processes (default: all cores)")
+        progress(p)
         p.set_defaults(handler=handler)
         return p
 
     sweep = sub.add_parser("sweep", help="parameter sweeps of the seed's experiments")
     sweeps = sweep.add_subparsers(dest="sweep", required=True)
     tail = experiment(sweeps, "tailbeat", "seed Fig. 10: amplitude and cruising speed vs tailbeat frequency",
-                      _sweep, "raybot_tail")
+                      _sweep, "raybot_tail", "tailbeat_sweep.csv and tailbeat_sweep.png", 30.0)
     tail.add_argument("--freqs", type=_positives, default=[0.5, 1.0, 1.5, 2.0, 2.5, 3.0], help="Hz, comma-separated")
     tail.add_argument("--amplitude", type=_positive, default=None, help="commanded servo amplitude [rad]")
-    tail.add_argument("--duration", type=_positive, default=20.0, help="simulated time per point [s] (default 20)")
-    tail.add_argument("--window", type=_positive, default=5.0, help="averaging window at the end [s] (default 5)")
+    tail.add_argument("--window", type=_positive, default=10.0, help="averaging window at the end [s] (default 10)")
 
-    glide = experiment(sub, "glide", "seed Fig. 5: passive glides of the ballasted ray", _glide, "raybot_full")
+    glide = experiment(sub, "glide", "seed Fig. 5: passive glides of the ballasted ray", _glide, "raybot_full",
+                       "glide.csv and glide.png", 24.0)
     glide.add_argument("--ballast-x", type=_floats, default=[0.0, 0.03, 0.06, 0.09],
                        help="ballast positions along body X [m], comma-separated")
     glide.add_argument("--ballast-mass", type=_positive, default=0.6, help="ballast [kg] (default 0.6)")
     glide.add_argument("--depth", type=_finite, default=3.0, help="start depth [m] (default 3)")
-    glide.add_argument("--duration", type=_positive, default=24.0, help="simulated time per glide [s] (default 24)")
     glide.add_argument("--window", type=_positive, default=4.0, help="averaging window at the end [s] (default 4)")
 
     man = experiment(sub, "maneuvers", "seed Fig. 11: straight swim, turn, dive and surface", _maneuvers, None,
-                     "raybot_full for straight and turn, raybot_dive for the dive")
-    man.add_argument("--duration", type=_positive, default=30.0, help="simulated time per manoeuvre [s] (default 30)")
+                     "maneuver_<name>.csv and .png", 30.0, "raybot_full for straight and turn, raybot_dive for the dive")
     man.add_argument("--names", type=lambda s: [n.strip() for n in s.split(",")], default=None,
                      help="comma-separated subset of straight,turn,dive")
 
     docs = sub.add_parser("docs", help="regenerate docs/fmu-ports.md (ports) or ssp/<vehicle>/ (ssp)")
     docs.add_argument("what", choices=("ports", "ssp"))
-    docs.add_argument("--out", type=Path, default=None, help="ports: file (default stdout); ssp: folder (default ssp)")
+    out(docs, "ports: DIR/fmu-ports.md (default: stdout); ssp: DIR/<vehicle>/ (default ssp)", legacy=".md",
+        default=None)
     docs.set_defaults(handler=_docs)
     return parser
 
@@ -518,9 +633,12 @@ def main(argv: list[str] | None = None) -> int:
     """Run one subcommand; returns the exit status (2: a user mistake, told in one line on stderr)."""
     try:
         args = build_parser().parse_args(argv)
-    except SystemExit as stop:  # --help (0) or a bad argument (2, told by _Parser.error)
+    except SystemExit as stop:  # --help, --version (0) or a bad argument (2, told by _Parser.error)
         return stop.code
     try:
+        _settle(args)
+        for note in getattr(args, "notes", ()):
+            _note(note)
         return args.handler(args)
     except (RaybotError, OSError) as exc:  # OSError: a path the user named cannot be read or written
         print(f"raybot-fmu: error: {exc}", file=sys.stderr)

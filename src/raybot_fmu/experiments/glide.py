@@ -52,10 +52,11 @@ def _point(args) -> dict:
 
 
 def sweep_glide(vehicle, positions, ballast_mass: float = 0.6, depth: float = 3.0, duration: float = 10.0,
-                window: float = 3.0, dt: float | None = None, jobs: int | None = None) -> list[dict]:
+                window: float = 3.0, dt: float | None = None, jobs: int | None = None,
+                progress: bool | None = None) -> list[dict]:
     """One passive glide per ballast position (in parallel)."""
     points = [(vehicle, ballast_mass, float(x), depth, duration, window, dt) for x in positions]
-    return run_points(_point, points, jobs, label="glide sweep")
+    return run_points(_point, points, jobs, label="glide sweep", show=progress)
 
 
 def write_glide(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:

@@ -62,10 +62,11 @@ def _run(args):
             "coordinates": model.body.coordinate_names}
 
 
-def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None):
+def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None,
+                  progress: bool | None = None):
     """One run per manoeuvre, on `vehicle` or (None) on each manoeuvre's own vehicle, VEHICLES."""
     points = [(VEHICLES[n] if vehicle is None else vehicle, n, duration, dt) for n in names]
-    return run_points(_run, points, jobs, label="manoeuvres")
+    return run_points(_run, points, jobs, label="manoeuvres", show=progress)
 
 
 def write_maneuvers(results, out_dir: Path) -> list[Path]:

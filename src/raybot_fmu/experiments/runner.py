@@ -1,4 +1,5 @@
-"""Run independent experiment points in parallel over local cores, with a progress bar on stderr."""
+"""Run independent experiment points in parallel over local cores, with a progress bar on stderr (when stdout is a
+terminal, or asked for)."""
 
 from __future__ import annotations
 
@@ -25,23 +26,31 @@ def progress(done: int, total: int, started: float, label: str, stream=sys.stder
     stream.flush()
 
 
-def run_points(function: Callable, points: Sequence, jobs: int | None = None, label: str = "points") -> list:
-    """[function(p) for p in points], in parallel processes (jobs: default all cores), order kept."""
+def run_points(function: Callable, points: Sequence, jobs: int | None = None, label: str = "points",
+               show: bool | None = None) -> list:
+    """[function(p) for p in points], in parallel processes (jobs: default all cores), order kept; a progress bar
+    on stderr if `show` (default: when stdout is a terminal)."""
     jobs = min(len(points), jobs or os.cpu_count() or 1)
     started = time.perf_counter()
-    progress(0, len(points), started, label)
+    show = sys.stdout.isatty() if show is None else show
+
+    def report(done: int) -> None:
+        if show:
+            progress(done, len(points), started, label)
+
+    report(0)
     if jobs <= 1:
         results = []
         for k, point in enumerate(points, 1):
             results.append(function(point))
-            progress(k, len(points), started, label)
+            report(k)
         return results
     results = [None] * len(points)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(function, p): i for i, p in enumerate(points)}
         for k, future in enumerate(as_completed(futures), 1):
             results[futures[future]] = future.result()
-            progress(k, len(points), started, label)
+            report(k)
     return results
 
 

@@ -96,12 +96,13 @@ def _point(args) -> dict:
 
 
 def sweep_tailbeat(vehicle, frequencies, amplitude: float | None = None, duration: float = 12.0,
-                   window: float = 4.0, dt: float | None = None, jobs: int | None = None) -> list[dict]:
+                   window: float = 4.0, dt: float | None = None, jobs: int | None = None,
+                   progress: bool | None = None) -> list[dict]:
     """One steady swim per frequency (in parallel); amplitude default: the vehicle's commanded one."""
     if amplitude is None:
         amplitude = load_vehicle(vehicle).controller.amplitude
     points = [(vehicle, float(f), amplitude, duration, window, dt) for f in frequencies]
-    return run_points(_point, points, jobs, label="tailbeat sweep")
+    return run_points(_point, points, jobs, label="tailbeat sweep", show=progress)
 
 
 def write_sweep(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:
