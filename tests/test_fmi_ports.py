@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 import fmi_toy
+from raybot_fmu.compiled import matrix_names
 from raybot_fmu.fmi.build import port_docs
 from raybot_fmu.fmi.component import ComponentSpec
 from raybot_fmu.fmi.ports import Port, fingerprint, markdown_table, unit_exponents, vector
@@ -38,6 +39,19 @@ def test_vector_ports_and_table_collapse():
     assert "| `disc.F[1..3]` | input | N | body:disc | 0, 0, 0 | force |" in table
     assert "| `disc.m` | parameter | kg | - | 2.5 | mass |" in table
     assert fingerprint(ports) != fingerprint(ports[::-1])
+
+
+def test_matrix_ports_have_structured_names_and_collapse_to_one_row():
+    names = matrix_names("disc.I")
+    assert names == ("disc.I[1,1]", "disc.I[1,2]", "disc.I[1,3]", "disc.I[2,1]", "disc.I[2,2]", "disc.I[2,3]",
+                     "disc.I[3,1]", "disc.I[3,2]", "disc.I[3,3]")
+    ports = tuple(Port(n, "parameter", "kg.m2", "body:disc", "inertia", float(k)) for k, n in enumerate(names))
+    assert "| `disc.I[1..3,1..3]` | parameter | kg.m2 | body:disc | 0, 1, 2, 3, 4, 5, 6, 7, 8 | inertia |" \
+        in markdown_table(ports)
+    gappy = markdown_table(ports[:4] + ports[5:])  # not a whole grid: one row per entry
+    assert "`disc.I[2,1]`" in gappy and "`disc.I[2,3]`" in gappy and "1..3" not in gappy
+    with pytest.raises(ValueError, match="structured name"):
+        Port("disc.I[1,]", "parameter", "kg.m2", "body:disc", "inertia")
 
 
 def test_connections_by_name_and_ambiguity():

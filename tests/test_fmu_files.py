@@ -80,7 +80,7 @@ def test_ssd_and_ssv_are_schema_valid_and_connect_every_signal(vehicle):
               for p in etree.fromstring(ssv).findall(".//ssv:Parameter", namespaces=ns)}
     for b in spec.bodies:
         assert values[f"dynamics.{b.name}.mass"] == b.mass
-        assert values[f"dynamics.{b.name}.I[5]"] == b.inertia[1, 1]
+        assert values[f"dynamics.{b.name}.I[2,2]"] == b.inertia[1, 1]
     assert values["dynamics.time_step"] == spec.solver.time_step
     experiment = root.find("ssd:DefaultExperiment", namespaces=ns)
     assert float(experiment.get("stopTime")) == 10.0

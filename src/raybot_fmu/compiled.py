@@ -280,6 +280,12 @@ class Parameter(NamedTuple):
     rule: str
 
 
+def matrix_names(name: str, rows: int = 3, columns: int = 3) -> tuple[str, ...]:
+    """The FMI 2.0 structured names name[1,1], name[1,2], ..., name[rows,columns] of a matrix's entries, in
+    row-major order (the order of numpy's ravel)."""
+    return tuple(f"{name}[{i},{j}]" for i in range(1, rows + 1) for j in range(1, columns + 1))
+
+
 def finite(x):
     """|x| < inf for a scalar x: false for NaN and +-inf (a traced condition for a symbol)."""
     return casadi.fabs(x) < casadi.inf

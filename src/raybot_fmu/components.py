@@ -102,7 +102,7 @@ def servo_command_port(causality: str, start: float = 0.0) -> Port:
 
 
 def added_mass_ports(body: str, added_mass) -> tuple[Port, ...]:
-    """<body>.M_A11[1..9], M_A12, M_A21, M_A22: the 3x3 blocks (row-major) of the 6x6 added mass about
+    """<body>.M_A11[1..3,1..3], M_A12, M_A21, M_A22: the 3x3 blocks of the 6x6 added mass about
     the body origin, body axes -- one parameter set for the dynamics (inertia) and hydro (C_A, current);
     declared by `hydro.parameters.added_mass_parameters`."""
     return tuple(parameter_port(q) for q in added_mass_parameters(body, added_mass))
@@ -137,7 +137,8 @@ quaternions (w, x, y, z) body -> inertial; `body:<b>` = the body frame of body b
 (along) the joint's axis; vectors are listed as `name[1..n]` with their start values. Names that
 appear as an output of one component and an input of another are connected in the SSD. A universal
 joint `u` has the coordinates `u[1]`, `u[2]` (ports `u[1].angle`, ...); a slider's `angle`, `rate`,
-`tau` are in m, m/s, N. Matrices are row-major: `I[1..9]` is the 3x3 inertia about the CG in body
+`tau` are in m, m/s, N. Matrices have FMI 2.0 structured names `name[row,column]`, listed as
+`name[1..3,1..3]` with their start values row by row: `I[1..3,1..3]` is the 3x3 inertia about the CG in body
 axes; the 6x6 added mass about the body origin (order surge, sway, heave, roll, pitch, yaw) is given
 as its four 3x3 blocks `M_A11` (kg), `M_A12`, `M_A21` (kg m), `M_A22` (kg m^2). "start" is the
 FMU's default: for parameters the vehicle file's value, for inputs the value used until the first

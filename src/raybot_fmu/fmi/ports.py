@@ -3,13 +3,14 @@
 A component (see `component.py`) lists its ports; the FMU adapter registers its variables from
 that list, the SSD writer its connectors and parameter set, and the docs their tables — so FMUs,
 SSD and docs cannot drift apart. All ports are FMI 2.0 Reals with structured names
-(`disc.F[1]`, `tail1.tau`), SI units and a named frame.
+(`disc.F[1]`, `tail1.tau`, the matrix entry `disc.I[2,3]`), SI units and a named frame.
 """
 
 from __future__ import annotations
 
 import hashlib
 import html
+import itertools
 import math
 import re
 from dataclasses import dataclass
@@ -29,7 +30,8 @@ _SYMBOLS = {
     "N": (1, 1, -2, 0, 0, 0, 0, 0), "Pa": (1, -1, -2, 0, 0, 0, 0, 0), "J": (1, 2, -2, 0, 0, 0, 0, 0),
     "W": (1, 2, -3, 0, 0, 0, 0, 0), "V": (1, 2, -3, -1, 0, 0, 0, 0), "Hz": (0, 0, -1, 0, 0, 0, 0, 0),
 }
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[[1-9][0-9]*\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[[1-9][0-9]*\])?)*$")
+_INDICES = r"(\[[1-9][0-9]*(,[1-9][0-9]*)*\])?"
+_NAME = re.compile(rf"^[A-Za-z_][A-Za-z0-9_]*{_INDICES}(\.[A-Za-z_][A-Za-z0-9_]*{_INDICES})*$")
 _FACTOR = re.compile(r"^([A-Za-z]+|1)(-?[0-9]+)?$")
 
 
@@ -69,7 +71,7 @@ class Port:
 
     def __post_init__(self):
         if not _NAME.match(self.name):
-            raise ValueError(f"port name '{self.name}' is not an FMI structured name like 'disc.F[1]'")
+            raise ValueError(f"port name '{self.name}' is not an FMI structured name like 'disc.F[1]' or 'disc.I[2,3]'")
         if self.causality not in CAUSALITIES:
             raise ValueError(f"port '{self.name}': causality must be one of {CAUSALITIES}, got '{self.causality}'")
         unit_exponents(self.unit)
@@ -137,23 +139,38 @@ def fingerprint(ports: Iterable[Port]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-_INDEXED = re.compile(r"^(.*)\[([0-9]+)\]$")
+_INDEXED = re.compile(r"^(.*)\[([0-9,]+)\]$")
+
+
+def _grid(indices: list[tuple[int, ...]]) -> tuple[int, ...] | None:
+    """The shape (n,) or (rows, columns) when `indices` are all of name[1..n] / name[1..rows,1..columns] in
+    row-major order, else None."""
+    shape = tuple(max(dim) for dim in zip(*indices))
+    return shape if indices == list(itertools.product(*(range(1, n + 1) for n in shape))) else None
 
 
 def _rows(ports: Sequence[Port]) -> list[tuple[str, list[Port]]]:
-    """Ports as table rows: consecutive elements name[1..n] sharing causality, unit, frame and
-    description collapse into one row labelled `name[1..n]`."""
-    groups: list[tuple[str, list[Port]]] = []
+    """Ports as table rows: the elements name[1..n] of a vector, or name[1..r,1..c] of a matrix (row-major),
+    consecutive and sharing causality, unit, frame and description, collapse into one row with that label."""
+    runs: list[tuple[str | None, list[Port]]] = []
     for p in ports:
         match = _INDEXED.match(p.name)
-        base, index = (match.group(1), int(match.group(2))) if match else (None, 0)
-        if groups and base is not None and groups[-1][0] == base and index == len(groups[-1][1]) + 1:
-            head = groups[-1][1][0]
+        base = match.group(1) if match else None
+        if runs and base is not None and runs[-1][0] == base:
+            head = runs[-1][1][0]
             if (head.causality, head.unit, head.frame, head.description) == (p.causality, p.unit, p.frame, p.description):
-                groups[-1][1].append(p)
+                runs[-1][1].append(p)
                 continue
-        groups.append((base if index == 1 else None, [p]))
-    return [(f"{base}[1..{len(g)}]" if len(g) > 1 else g[0].name, g) for base, g in groups]
+        runs.append((base, [p]))
+    rows = []
+    for base, run in runs:
+        shape = None if base is None or len(run) == 1 else \
+            _grid([tuple(int(i) for i in _INDEXED.match(p.name).group(2).split(",")) for p in run])
+        if shape is None:
+            rows += [(p.name, [p]) for p in run]
+        else:
+            rows.append((f"{base}[{','.join(f'1..{n}' for n in shape)}]", run))
+    return rows
 
 
 _COLUMNS = ("name", "causality", "unit", "frame", "start", "description")

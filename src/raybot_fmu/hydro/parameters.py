@@ -2,7 +2,7 @@
 the spec with given values, and the rules configure checks.
 
 Parameters, in port order: water density, gravity, constant current, and per body with a [body.hydro]
-section its volume, the 6x6 added mass M_A (four 3x3 blocks, row-major, shared with the dynamics), drag
+section its volume, the 6x6 added mass M_A (four 3x3 blocks, shared with the dynamics), drag
 coefficients and (lifting bodies) lift coefficients. Values may be traced CasADi symbols: `with_parameters`
 only places them in the spec. Structure is fixed by the vehicle file: which bodies lift, and whether the
 water moves (a current set in the file: without one the current terms are not built and the current
@@ -16,7 +16,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ..compiled import Parameter, finite
+from ..compiled import Parameter, finite, matrix_names
 from ..spatial import array_of, less
 from .params import EnvironmentSpec
 
@@ -34,19 +34,19 @@ SHAPELESS = "must stay 0 (the body has no [body.shape] for the projected areas)"
 
 
 def added_mass_parameters(body: str, added_mass) -> tuple[Parameter, ...]:
-    """<body>.M_A11[1..9], M_A12, M_A21, M_A22: the 3x3 blocks (row-major) of the 6x6 added mass about the
+    """<body>.M_A11[1,1] .. M_A11[3,3], M_A12, M_A21, M_A22: the 3x3 blocks of the 6x6 added mass about the
     body origin, body axes -- one parameter set for the dynamics (inertia) and hydro (C_A, current)."""
     m = np.zeros((6, 6)) if added_mass is None else np.asarray(added_mass, dtype=float)
     table = []
     for (tag, unit, text), (i, j) in zip(ADDED_MASS_BLOCKS, ((0, 0), (0, 3), (3, 0), (3, 3))):
-        table += [Parameter(f"{body}.M_A{tag}[{k + 1}]", unit, f"body:{body}", f"added mass M_A, {text} block (row-major)",
-                            float(v), "must be finite") for k, v in enumerate(m[i:i + 3, j:j + 3].ravel())]
+        table += [Parameter(n, unit, f"body:{body}", f"added mass M_A, {text} block", float(v), "must be finite")
+                  for n, v in zip(matrix_names(f"{body}.M_A{tag}"), m[i:i + 3, j:j + 3].ravel())]
     return tuple(table)
 
 
 def added_mass_matrix(body: str, p: Mapping) -> np.ndarray:
     """The 6x6 M_A of `body` from the values (numbers or traced symbols) of `added_mass_parameters`."""
-    blocks = [array_of(p[f"{body}.M_A{tag}[{k}]"] for k in range(1, 10)).reshape(3, 3) for tag, _, _ in ADDED_MASS_BLOCKS]
+    blocks = [array_of(p[n] for n in matrix_names(f"{body}.M_A{tag}")).reshape(3, 3) for tag, _, _ in ADDED_MASS_BLOCKS]
     return np.block([[blocks[0], blocks[1]], [blocks[2], blocks[3]]])
 
 

@@ -1,8 +1,8 @@
 """The dynamics' parameters, checked and turned into the engine's constants by one traced function.
 
 Parameters (`parameters`, in this order; the FMU's parameter ports): gravity, the solver's position and velocity
-tolerances and time step, per body its mass, inertia I (3x3 about the CG, body axes, row-major) and
-added mass M_A (6x6 about the origin, four row-major 3x3 blocks M_A11, M_A12, M_A21, M_A22), per joint
+tolerances and time step, per body its mass, inertia I (3x3 about the CG, body axes, ports I[row,column]) and
+added mass M_A (6x6 about the origin, four 3x3 blocks M_A11, M_A12, M_A21, M_A22), per joint
 coordinate its stiffness D1 and damping D2, and for a free vehicle the root body's initial body-frame
 velocity v and angular velocity w.
 
@@ -26,7 +26,7 @@ from dataclasses import replace
 import casadi
 import numpy as np
 
-from ..compiled import Parameter
+from ..compiled import Parameter, matrix_names
 from ..linalg import inverse
 from ..spec import MIN_TIME_STEP, VehicleSpec
 from .joints import SLIDER
@@ -67,13 +67,13 @@ def parameters(model: MultibodyModel, spec: VehicleSpec) -> tuple[Parameter, ...
     for i, b in enumerate(spec.bodies):
         frame = f"body:{b.name}"
         table.append(Parameter(f"{b.name}.mass", "kg", "-", "mass", b.mass, RULES["mass"]))
-        table += [Parameter(f"{b.name}.I[{k + 1}]", "kg.m2", frame, "inertia about the CG, row-major 3x3", float(v),
-                            RULES["inertia"]) for k, v in enumerate(np.ravel(b.inertia))]
+        table += [Parameter(n, "kg.m2", frame, "inertia about the CG", float(v), RULES["inertia"])
+                  for n, v in zip(matrix_names(f"{b.name}.I"), np.ravel(b.inertia))]
         M_a = model.M_a[i]
         for tag, (r0, c0) in zip(BLOCKS, ((0, 0), (0, 3), (3, 0), (3, 3))):
             unit, text = _BLOCK_UNITS[tag]
-            table += [Parameter(f"{b.name}.M_A{tag}[{k + 1}]", unit, frame, f"added mass M_A, {text} block (row-major)",
-                                float(v), RULES["added_mass"]) for k, v in enumerate(M_a[r0:r0 + 3, c0:c0 + 3].ravel())]
+            table += [Parameter(n, unit, frame, f"added mass M_A, {text} block", float(v), RULES["added_mass"])
+                      for n, v in zip(matrix_names(f"{b.name}.M_A{tag}"), M_a[r0:r0 + 3, c0:c0 + 3].ravel())]
     slider = model.coords.kind == SLIDER
     for k, n in enumerate(model.coordinate_names):
         units = ("N/m", "N.s/m") if slider[k] else ("N.m/rad", "N.m.s/rad")
@@ -128,16 +128,16 @@ def configure(model: MultibodyModel, spec: VehicleSpec, p):
         checks.append((p[at[key]] > 0, at[key]))
     checks.append((p[at["time_step"]] >= MIN_TIME_STEP, at["time_step"]))
     mass = np.array([p[at[f"{b}.mass"]] for b in model.body_names], dtype=object)
-    inertia = np.array([[p[at[f"{b}.I[{k}]"]] for k in range(1, 10)] for b in model.body_names],
+    inertia = np.array([[p[at[n]] for n in matrix_names(f"{b}.I")] for b in model.body_names],
                        dtype=object).reshape(N, 3, 3)
     added = np.zeros((N, 6, 6), dtype=object)
     for i, b in enumerate(model.body_names):
         for tag, (r0, c0) in zip(BLOCKS, ((0, 0), (0, 3), (3, 0), (3, 3))):
-            added[i, r0:r0 + 3, c0:c0 + 3] = np.array([p[at[f"{b}.M_A{tag}[{k}]"]] for k in range(1, 10)],
+            added[i, r0:r0 + 3, c0:c0 + 3] = np.array([p[at[n]] for n in matrix_names(f"{b}.M_A{tag}")],
                                                       dtype=object).reshape(3, 3)
     M_rb, M_inv, B, pivots = inertia_terms(mass, inertia, model.r_g, added)
     for i, b in enumerate(model.body_names):
-        first_I = at[f"{b}.I[1]"]
+        first_I = at[f"{b}.I[1,1]"]
         checks.append((mass[i] > 0, at[f"{b}.mass"]))
         scale = sum(casadi.fabs(inertia[i, k, k]) for k in range(3))
         for j, k in ((0, 1), (0, 2), (1, 2)):  # blame the entry changed from the file (the upper one if both)
@@ -154,7 +154,7 @@ def configure(model: MultibodyModel, spec: VehicleSpec, p):
         _, S_pivots = inverse(second_moment)
         for k in range(3):
             checks.append((S_pivots[k] > 0, first_I + 4 * k))
-        first_A = at[f"{b}.M_A11[1]"]
+        first_A = at[f"{b}.M_A11[1,1]"]
         scale_A = sum(casadi.fabs(added[i, k, k]) for k in range(6)) + 1e-300
         for j in range(6):
             for k in range(j + 1, 6):
@@ -180,8 +180,8 @@ def configure(model: MultibodyModel, spec: VehicleSpec, p):
             for j in range(lo + i * per_body, lo + (i + 1) * per_body):
                 if not keep[j]:
                     broken = casadi.logic_or(broken, c_full[j] != 0)
-        own = [at[f"{b}.mass"]] + [at[f"{b}.I[{k}]"] for k in range(1, 10)] + \
-              [at[f"{b}.M_A{tag}[{k}]"] for tag in BLOCKS for k in range(1, 10)]
+        own = [at[n] for n in (f"{b}.mass", *matrix_names(f"{b}.I"),
+                               *(n for tag in BLOCKS for n in matrix_names(f"{b}.M_A{tag}")))]
         for j in own:  # blame the first of the body's inertia parameters that differs from the file
             checks.append((casadi.logic_not(casadi.logic_and(broken, p[j] != defaults[j])), j))
     base, G = initial_map(model, spec)
