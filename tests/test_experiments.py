@@ -18,7 +18,7 @@ def test_beat_frequency_of_a_sine():
 
 @pytest.fixture(scope="module")
 def sweep():
-    # coarse Fig. 10 grid; 12 s swims at dt = 2.5 ms (the paper-grade run is orchestration/fig10_tailbeat_sweep.py)
+    # coarse Fig. 10 grid; 12 s swims at dt = 2.5 ms (the paper-grade run: orchestration/validation_tables.py fig10)
     return sweep_tailbeat("raybot_tail", [1.5, 2.0, 3.0], duration=12.0, window=3.0, dt=2.5e-3, jobs=2)
 
 
