@@ -403,7 +403,8 @@ def _free(units: dict[str, _Unit]) -> None:
 def main_simulate(ssp: Path, stop_time: float | None, step_size: float | None, out: Path, *,
                   order: Sequence[str] | None = None, jacobi: bool = False, parameters: Path | None = None,
                   output_interval: float | None = None, progress: bool | None = None) -> Result:
-    """`raybot-fmu simulate SSP --stop-time T --step-size H --out results.csv`: run, stream the CSV, print RTF."""
+    """`raybot-fmu simulate SSP --stop-time T --step-size H --out DIR` (out: DIR/simulate.csv): run, stream the CSV,
+    print RTF."""
     result = simulate(ssp, stop_time, step_size, order=order, jacobi=jacobi, parameters=parameters,
                       output_interval=output_interval, progress=progress, csv=Path(out))
     print(f"{result.info['steps']} steps of {result.info['step_size']:g} s in {result.wall_time:.3f} s wall: "
