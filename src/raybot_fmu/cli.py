@@ -446,6 +446,8 @@ typical workflow:
   raybot-fmu sweep tailbeat raybot_tail --freqs 1,2,3  # seed Fig. 10: out/tailbeat_sweep.csv, .png
 """
 
+_REQUIRED = object()  # the vehicle_default of a command whose vehicle must be given
+
 
 def _settle(args) -> None:
     """After parsing: the deprecated `--vehicle V` (and cil's old order CONTROLLER --vehicle V) into the
@@ -472,9 +474,6 @@ def _settle(args) -> None:
     if "out_legacy" in args and args.out is not None and args.out.suffix == args.out_legacy:
         args.notes = [*getattr(args, "notes", []), f"--out {args.out}: a file name is deprecated, --out names a "
                       f"folder (the file is named by the command)"]
-
-
-_REQUIRED = object()
 
 
 def build_parser() -> argparse.ArgumentParser:
