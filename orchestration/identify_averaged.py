@@ -21,7 +21,7 @@ import numpy as np
 
 from raybot_fmu.cil.metrics import rise_time
 from raybot_fmu.control import identify, reduced
-from raybot_fmu.experiments.runner import run_points
+from raybot_fmu.study.engine import run_points
 from raybot_fmu.vehicle import load_vehicle
 
 # (f [Hz], A [rad]), b = 0, by the vehicle's amplitude A_v. At A_v = 0.3: f A <= 0.45 Hz rad, beyond which the loaded

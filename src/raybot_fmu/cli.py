@@ -361,7 +361,7 @@ def _sweep(args) -> int:
 
     _check_window(args)
     rows = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.duration, args.window, args.step_size,
-                          args.jobs)
+                          args.jobs, args.scheduler)
     csv, png = write_sweep(rows, args.out, args.vehicle)
     print(format_rows(rows, COLUMNS))
     print(f"wrote {csv} and {png}")
@@ -375,7 +375,7 @@ def _glide(args) -> int:
 
     _check_window(args)
     rows = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.duration, args.window,
-                       args.step_size, args.jobs)
+                       args.step_size, args.jobs, args.scheduler)
     csv, png = write_glide(rows, args.out, args.vehicle)
     print(format_rows(rows, COLUMNS))
     print(f"wrote {csv} and {png}")
@@ -390,7 +390,7 @@ def _maneuvers(args) -> int:
     unknown = [n for n in args.names if n not in MANEUVERS]
     if unknown:
         raise RaybotError(f"--names: unknown manoeuvre '{unknown[0]}' (known: {', '.join(MANEUVERS)})")
-    results = run_maneuvers(args.vehicle, args.duration, args.step_size, args.names, args.jobs)
+    results = run_maneuvers(args.vehicle, args.duration, args.step_size, args.names, args.jobs, args.scheduler)
     for path in write_maneuvers(results, args.out):
         print(f"wrote {path}")
     return 0
@@ -480,7 +480,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--vehicle", default=vehicle, help=f"vehicle (default {vehicle_help or vehicle})")
         p.add_argument("--out", type=_out_folder, default=Path("out"), help="output folder (default ./out)")
         p.add_argument("--step-size", type=_positive, default=2e-3, help="time step [s] (default 0.002)")
-        p.add_argument("--jobs", type=_count, default=None, help="parallel processes (default: all cores)")
+        p.add_argument("--jobs", type=_count, default=None, help="workers of the embedded Dask cluster (default: all cores)")
+        p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="run on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else embedded)")
         p.set_defaults(handler=handler)
         return p
 
@@ -506,6 +508,13 @@ def build_parser() -> argparse.ArgumentParser:
     man.add_argument("--duration", type=_positive, default=30.0, help="simulated time per manoeuvre [s] (default 30)")
     man.add_argument("--names", type=lambda s: [n.strip() for n in s.split(",")], default=None,
                      help="comma-separated subset of straight,turn,dive")
+
+    from .study import command as study_command, plot as study_plot
+    for name, module, text in (("study", study_command, "a parameter study (grid or sample) on Dask, one table"),
+                               ("plot", study_plot, "plot a metric of a study against an input")):
+        p = sub.add_parser(name, help=text, description=module.__doc__)
+        module.add_arguments(p)
+        p.set_defaults(handler=module.run)
 
     docs = sub.add_parser("docs", help="regenerate docs/fmu-ports.md (ports) or ssp/<vehicle>/ (ssp)")
     docs.add_argument("what", choices=("ports", "ssp"))

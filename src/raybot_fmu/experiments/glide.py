@@ -20,22 +20,26 @@ import numpy as np
 from ..controller import REFERENCE_NAMES
 from ..spatial import quat_to_R
 from ..system import compile_system, default_references, simulate_system
-from ..vehicle import PayloadSpec, load_vehicle, with_payloads
-from .runner import run_points, write_rows
+from ..study.engine import Run, run_local
+from ..vehicle import PayloadSpec, with_payloads
+from ..vehicle.overrides import read_document
+from .runner import write_rows
 
 COLUMNS = ("ballast_x_m", "glide_angle_deg", "glide_speed_m_s", "pitch_deg", "steady")
 STEADY_TOLERANCE = 0.05  # relative change of the path speed over the window
 
 
-def _point(args) -> dict:
-    vehicle, ballast_mass, x_b, depth, duration, window, dt = args
-    spec = with_payloads(load_vehicle(vehicle), [PayloadSpec("ballast", ballast_mass, np.array([x_b, 0.0, 0.0]))])
+def glide(spec, ballast_x: float = 0.0, ballast_mass: float = 0.6, depth: float = 3.0, duration: float = 10.0,
+          window: float = 3.0, step_size: float | None = None) -> tuple[dict, dict]:
+    """One passive glide (a study run) with the ballast at x = ballast_x on the root body, from rest at `depth`:
+    its glide angle, path speed, pitch and steadiness (module docstring); and its trajectory (time, r, q, nu)."""
+    spec = with_payloads(spec, [PayloadSpec("ballast", ballast_mass, np.array([ballast_x, 0.0, 0.0]))])
     spec = dataclasses.replace(spec, initial=dataclasses.replace(spec.initial, position=np.array([0.0, 0.0, -depth])))
     model = compile_system(spec)
     refs = default_references(model)
     if model.controller:
         refs[list(REFERENCE_NAMES).index("amplitude_ref")] = 0.0  # the tail is held straight
-    out = simulate_system(model, duration, dt, refs, record_every=10)
+    out = simulate_system(model, duration, step_size, refs, record_every=10)
     t = out["time"]
     keep = t >= t[-1] - window
     R = quat_to_R(out["q"][keep, model.root])
@@ -44,18 +48,22 @@ def _point(args) -> dict:
     trend = np.polyfit(t[keep], speed, 1)[0] * window
     pitch = -np.degrees(np.arcsin(np.clip(R[:, 2, 0], -1, 1))).mean()
     if not np.all(np.isfinite(out["r"])):
-        raise FloatingPointError(f"{vehicle}: the glide with ballast at x = {x_b} m diverged")
-    return {"ballast_x_m": x_b, "glide_angle_deg": float(np.degrees(np.arctan2(-v_inertial[2],
-                                                                                np.linalg.norm(v_inertial[:2])))),
-            "glide_speed_m_s": float(np.linalg.norm(v_inertial)), "pitch_deg": float(pitch),
-            "steady": int(abs(trend) < STEADY_TOLERANCE * speed.mean())}
+        raise FloatingPointError(f"{spec.name}: the glide with ballast at x = {ballast_x} m diverged")
+    metrics = {"ballast_x_m": ballast_x, "glide_angle_deg": float(np.degrees(np.arctan2(
+                   -v_inertial[2], np.linalg.norm(v_inertial[:2])))),
+               "glide_speed_m_s": float(np.linalg.norm(v_inertial)), "pitch_deg": float(pitch),
+               "steady": int(abs(trend) < STEADY_TOLERANCE * speed.mean())}
+    return metrics, {k: out[k] for k in ("time", "r", "q", "nu")}
 
 
 def sweep_glide(vehicle, positions, ballast_mass: float = 0.6, depth: float = 3.0, duration: float = 10.0,
-                window: float = 3.0, dt: float | None = None, jobs: int | None = None) -> list[dict]:
-    """One passive glide per ballast position (in parallel)."""
-    points = [(vehicle, ballast_mass, float(x), depth, duration, window, dt) for x in positions]
-    return run_points(_point, points, jobs, label="glide sweep")
+                window: float = 3.0, dt: float | None = None, jobs: int | None = None,
+                scheduler: str | None = None) -> list[dict]:
+    """One passive glide per ballast position, a study on Dask (`jobs` local workers, or the `scheduler`'s)."""
+    document = read_document(vehicle)
+    runs = [Run(glide, document, settings=dict(ballast_x=float(x), ballast_mass=ballast_mass, depth=depth,
+                                               duration=duration, window=window, step_size=dt)) for x in positions]
+    return [{c: row[c] for c in COLUMNS} for row in run_local(runs, jobs, scheduler, "glide sweep").rows]
 
 
 def write_glide(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:

@@ -20,17 +20,19 @@ import numpy as np
 from ..controller import REFERENCE_NAMES
 from ..spatial import quat_to_euler
 from ..system import compile_system, default_references, simulate_system
-from ..vehicle import load_vehicle
-from .runner import run_points
+from ..study.engine import Run, run_local
+from ..vehicle import as_spec
+from ..vehicle.overrides import read_document
 
 MANEUVERS = ("straight", "turn", "dive")
+METRICS = ("x_m", "y_m", "depth_m", "yaw_change_deg")
 VEHICLES = {"straight": "raybot_full", "turn": "raybot_full", "dive": "raybot_dive"}
 REF = {name: i for i, name in enumerate(REFERENCE_NAMES)}
 
 
 def maneuver_spec(vehicle, name: str):
-    """The vehicle of a manoeuvre; for the dive with its depth loop switched on."""
-    spec = load_vehicle(vehicle)
+    """The vehicle (a spec, a shipped name or a path) of a manoeuvre; for the dive with its depth loop on."""
+    spec = as_spec(vehicle)
     if name == "dive":
         c = spec.controller
         spec = dataclasses.replace(spec, controller=dataclasses.replace(
@@ -51,21 +53,31 @@ def schedule(name: str, base: np.ndarray, duration: float, bias: float = 0.2, de
     return refs
 
 
-def _run(args):
-    vehicle, name, duration, dt = args
-    model = compile_system(maneuver_spec(vehicle, name))
-    out = simulate_system(model, duration, dt, schedule(name, default_references(model), duration),
-                          record_every=max(1, int(round(0.02 / (dt or model.body.time_step)))))
+def maneuver(spec, name: str = "straight", duration: float = 15.0, step_size: float | None = None) -> tuple[dict, dict]:
+    """One manoeuvre (a study run): where it ends (x, y, depth) and how far it turned (yaw change); and its
+    trajectory (time, position, roll/pitch/yaw in degrees, joint coordinates and their names)."""
+    if name not in MANEUVERS:
+        raise ValueError(f"unknown manoeuvre '{name}' (known: {', '.join(MANEUVERS)})")
+    model = compile_system(maneuver_spec(spec, name))
+    out = simulate_system(model, duration, step_size, schedule(name, default_references(model), duration),
+                          record_every=max(1, int(round(0.02 / (step_size or model.body.time_step)))))
     roll, pitch, yaw = quat_to_euler(out["q"][:, model.root])
-    return {"name": name, "vehicle": str(vehicle), "time": out["time"], "position": out["r"][:, model.root],
-            "rpy": np.degrees(np.column_stack([roll, pitch, np.unwrap(yaw)])), "eta": out["eta"],
-            "coordinates": model.body.coordinate_names}
+    rpy = np.degrees(np.column_stack([roll, pitch, np.unwrap(yaw)]))
+    end = out["r"][-1, model.root]
+    metrics = dict(zip(METRICS, (float(end[0]), float(end[1]), float(-end[2]), float(rpy[-1, 2] - rpy[0, 2]))))
+    return metrics, {"time": out["time"], "position": out["r"][:, model.root], "rpy": rpy, "eta": out["eta"],
+                     "coordinates": np.array(model.body.coordinate_names)}
 
 
-def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None):
-    """One run per manoeuvre, on `vehicle` or (None) on each manoeuvre's own vehicle, VEHICLES."""
-    points = [(VEHICLES[n] if vehicle is None else vehicle, n, duration, dt) for n in names]
-    return run_points(_run, points, jobs, label="manoeuvres")
+def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None,
+                  scheduler: str | None = None):
+    """One run per manoeuvre, on `vehicle` or (None) on each manoeuvre's own vehicle, VEHICLES: a study on Dask."""
+    documents = {v: read_document(v) for v in {VEHICLES[n] if vehicle is None else vehicle for n in names}}
+    runs = [Run(maneuver, documents[VEHICLES[n] if vehicle is None else vehicle],
+                settings=dict(name=n, duration=duration, step_size=dt)) for n in names]
+    result = run_local(runs, jobs, scheduler, "manoeuvres", keep_trajectories=True)
+    return [{"name": n, "vehicle": str(VEHICLES[n] if vehicle is None else vehicle), **result.trajectories[run.run_id]}
+            for n, run in zip(names, runs)]
 
 
 def write_maneuvers(results, out_dir: Path) -> list[Path]:

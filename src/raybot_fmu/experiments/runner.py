@@ -1,48 +1,11 @@
-"""Run independent experiment points in parallel over local cores, with a progress bar on stderr."""
+"""The experiments' rows as CSV files and as aligned text tables."""
 
 from __future__ import annotations
 
-import os
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
-
-
-def progress(done: int, total: int, started: float, label: str, stream=sys.stderr) -> None:
-    """One carriage-return line: [#####.....] done/total, elapsed and estimated remaining time."""
-    width = 30
-    filled = int(width * done / max(total, 1))
-    elapsed = time.perf_counter() - started
-    left = f"{elapsed / done * (total - done):6.1f} s left" if done else "   -- s left"
-    stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}  "
-                 f"{elapsed:6.1f} s elapsed, {left}")
-    if done == total:
-        stream.write("\n")
-    stream.flush()
-
-
-def run_points(function: Callable, points: Sequence, jobs: int | None = None, label: str = "points") -> list:
-    """[function(p) for p in points], in parallel processes (jobs: default all cores), order kept."""
-    jobs = min(len(points), jobs or os.cpu_count() or 1)
-    started = time.perf_counter()
-    progress(0, len(points), started, label)
-    if jobs <= 1:
-        results = []
-        for k, point in enumerate(points, 1):
-            results.append(function(point))
-            progress(k, len(points), started, label)
-        return results
-    results = [None] * len(points)
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(function, p): i for i, p in enumerate(points)}
-        for k, future in enumerate(as_completed(futures), 1):
-            results[futures[future]] = future.result()
-            progress(k, len(points), started, label)
-    return results
 
 
 def write_rows(rows: list[dict], columns: Sequence[str], path: Path) -> np.ndarray:

@@ -19,8 +19,10 @@ import numpy as np
 from ..spatial import quat_to_R
 from ..controller import REFERENCE_NAMES
 from ..system import compile_system, default_references, simulate_system
-from ..vehicle import load_vehicle
-from .runner import run_points, write_rows
+from ..study.engine import Run, run_local
+from ..vehicle import as_spec
+from ..vehicle.overrides import read_document
+from .runner import write_rows
 
 COLUMNS = ("frequency_hz", "tail_amplitude_m", "cruise_speed_m_s", "strouhal")
 
@@ -40,8 +42,9 @@ def tail_tip(spec) -> tuple[int, np.ndarray]:
 
 
 def open_loop_spec(vehicle):
-    """The vehicle with the controller's speed loop off (frequency and amplitude as commanded)."""
-    spec = load_vehicle(vehicle)
+    """The vehicle (a spec, a shipped name or a path) with the controller's speed loop off (frequency and
+    amplitude as commanded)."""
+    spec = as_spec(vehicle)
     ctrl = spec.controller
     return dataclasses.replace(spec, controller=dataclasses.replace(
         ctrl, speed=dataclasses.replace(ctrl.speed, enabled=False)))
@@ -87,21 +90,27 @@ def measure(model, out, window: float, frequency: float | None = None) -> dict:
             "strouhal": frequency * amplitude / speed if speed > 0 else float("inf")}
 
 
-def _point(args) -> dict:
-    vehicle, frequency, amplitude, duration, window, dt = args
-    model, out = swim(vehicle, frequency, amplitude, duration, dt)
+def steady_swim(spec, frequency: float | None = None, amplitude: float | None = None, duration: float = 12.0,
+                window: float = 4.0, step_size: float | None = None) -> tuple[dict, dict]:
+    """One point of Fig. 10 (a study run): A, U, St of a steady swim at (f, A) (default: the controller's
+    frequency and amplitude); and its trajectory (time, r, q, eta)."""
+    c = spec.controller
+    frequency = c.frequency if frequency is None else frequency
+    model, out = swim(spec, frequency, c.amplitude if amplitude is None else amplitude, duration, step_size)
     if not np.all(np.isfinite(out["r"])):
-        raise FloatingPointError(f"{vehicle}: the swim at {frequency} Hz diverged")
-    return measure(model, out, window, frequency)
+        raise FloatingPointError(f"{spec.name}: the swim at {frequency} Hz diverged")
+    return measure(model, out, window, frequency), {k: out[k] for k in ("time", "r", "q", "eta")}
 
 
 def sweep_tailbeat(vehicle, frequencies, amplitude: float | None = None, duration: float = 12.0,
-                   window: float = 4.0, dt: float | None = None, jobs: int | None = None) -> list[dict]:
-    """One steady swim per frequency (in parallel); amplitude default: the vehicle's commanded one."""
-    if amplitude is None:
-        amplitude = load_vehicle(vehicle).controller.amplitude
-    points = [(vehicle, float(f), amplitude, duration, window, dt) for f in frequencies]
-    return run_points(_point, points, jobs, label="tailbeat sweep")
+                   window: float = 4.0, dt: float | None = None, jobs: int | None = None,
+                   scheduler: str | None = None) -> list[dict]:
+    """One steady swim per frequency, a study on Dask (`jobs` local workers, or the `scheduler`'s cluster);
+    amplitude default: the vehicle's commanded one."""
+    document = read_document(vehicle)
+    runs = [Run(steady_swim, document, settings=dict(frequency=float(f), amplitude=amplitude, duration=duration,
+                                                     window=window, step_size=dt)) for f in frequencies]
+    return [{c: row[c] for c in COLUMNS} for row in run_local(runs, jobs, scheduler, "tailbeat sweep").rows]
 
 
 def write_sweep(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:

@@ -77,6 +77,11 @@ def load_vehicle(name_or_path: str | os.PathLike) -> VehicleSpec:
     return _spec(*_document(name_or_path, ()))
 
 
+def as_spec(vehicle: "VehicleSpec | str | os.PathLike") -> VehicleSpec:
+    """A VehicleSpec as it is; a shipped name or a path loaded with load_vehicle."""
+    return vehicle if isinstance(vehicle, VehicleSpec) else load_vehicle(vehicle)
+
+
 def vehicle_sources(name_or_path: str | os.PathLike) -> list[tuple[str, str, bool]]:
     """(source, text, shipped) of a vehicle file and of each base it derives from, in reading order: all the
     content a vehicle depends on (an FMU build hashes it). The files are read and merged (a base is checked

@@ -1,0 +1,201 @@
+"""Running a study's runs on Dask: an embedded local cluster, or a scheduler's cluster.
+
+A `Run` is a pure function of its inputs: `function(spec, **settings) -> (metrics, trajectory)` on the
+vehicle of a `VehicleDocument` (the file's content, shipped with the run) with dotted-key `overrides`.
+Workers need only this package. `connect` gives a Dask client: to `scheduler` (or the environment's
+RAYBOT_FMU_SCHEDULER), else to a LocalCluster of `workers` single-threaded processes (default: one per
+core). `run_study` maps the runs over it; a run that raises is a row with status "failed" and its error,
+and the study goes on; with a table file, each finished row is written at once, and the runs already in
+it with status "ok" (same run_id: same function, vehicle content and inputs) are not run again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from .. import __version__
+from ..errors import RaybotError
+from ..vehicle.overrides import VehicleDocument, spec_of
+from .table import read_table, write_table
+
+SCHEDULER_ENV = "RAYBOT_FMU_SCHEDULER"
+CONNECT_TIMEOUT = "10s"
+
+
+class StudyError(RaybotError):
+    """A study cannot run (no scheduler at the address, a failed run where a command needs them all)."""
+
+
+@dataclass(frozen=True)
+class Run:
+    function: Callable[..., tuple[dict, dict | None]]
+    document: VehicleDocument
+    overrides: dict[str, Any] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        return self.function.__name__
+
+    @property
+    def inputs(self) -> dict[str, Any]:
+        return {**self.settings, **self.overrides}
+
+    @property
+    def run_id(self) -> str:
+        """Hash of the function, the vehicle's content and the inputs: the identity a resumed study skips."""
+        what = [f"{self.function.__module__}.{self.function.__qualname__}", self.document.content_hash,
+                sorted(self.inputs.items())]
+        return hashlib.sha256(json.dumps(what, default=str).encode()).hexdigest()[:16]
+
+    def row(self, **fields) -> dict:
+        return {"run_id": self.run_id, "kind": self.kind, "vehicle": self.document.name,
+                "vehicle_hash": self.document.content_hash, **self.inputs, **fields}
+
+
+def execute(run: Run, keep_trajectory: bool = False) -> tuple[dict, dict | None]:
+    """(row, trajectory or None) of one run, on a worker: its metrics, or status "failed" and the error."""
+    started = time.perf_counter()
+    trajectory = None
+    try:
+        metrics, trajectory = run.function(spec_of(run.document, run.overrides), **run.settings)
+        outcome = {**metrics, "status": "ok", "error": None}
+    except Exception as error:  # the run's failure is its row; the study goes on
+        outcome = {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0]}
+    outcome.update(wall_time_s=time.perf_counter() - started, package_version=__version__)
+    return run.row(**outcome), trajectory if keep_trajectory else None
+
+
+@contextmanager
+def connect(scheduler: str | None = None, workers: int | None = None) -> Iterator:
+    """A Dask client: to the scheduler's address (or $RAYBOT_FMU_SCHEDULER), else to an embedded LocalCluster."""
+    from distributed import Client, LocalCluster
+
+    address = scheduler or os.environ.get(SCHEDULER_ENV)
+    if address:
+        try:
+            client = Client(address, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as error:
+            origin = "--scheduler" if scheduler else SCHEDULER_ENV
+            raise StudyError(f"{origin} {address}: no Dask scheduler answers there ({error})") from None
+        with client:
+            yield client
+        return
+    with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        yield client
+
+
+def progress(done: int, total: int, started: float, label: str, stream=sys.stderr) -> None:
+    """One carriage-return line: [#####.....] done/total, elapsed and estimated remaining time."""
+    width = 30
+    filled = int(width * done / max(total, 1))
+    elapsed = time.perf_counter() - started
+    left = f"{elapsed / done * (total - done):6.1f} s left" if done else "   -- s left"
+    stream.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}  "
+                 f"{elapsed:6.1f} s elapsed, {left}")
+    if done == total:
+        stream.write("\n")
+    stream.flush()
+
+
+@dataclass
+class StudyResult:
+    rows: list[dict]  # one per run, in the order of the runs
+    trajectories: dict[str, dict]  # run_id -> the run's trajectory (runs of this call, when kept)
+    skipped: int  # runs found in the table, not run again
+    executed: int  # runs executed by this call
+
+
+def _failure(run: Run, error: BaseException) -> dict:
+    """The row of a run whose task Dask could not finish (its worker died too often, ...)."""
+    return run.row(status="failed", error=f"{type(error).__name__}: {error}".splitlines()[0], wall_time_s=None,
+                   package_version=__version__)
+
+
+def run_study(runs: list[Run], client, table: Path | None = None, csv: bool = False,
+              keep_trajectories: bool = False, show_progress: bool | None = None, label: str = "study") -> StudyResult:
+    """Every run's row (rows of the table reused); the table rewritten after each finished run."""
+    from distributed import as_completed
+
+    unique = list({r.run_id: r for r in runs}.values())
+    existing = read_table(table) if table is not None else []
+    ids = {r.run_id for r in unique}
+    kept = [row for row in existing if row.get("run_id") not in ids]  # other studies' rows stay in the table
+    done = {row["run_id"]: row for row in existing if row.get("run_id") in ids and row.get("status") == "ok"}
+    todo = [r for r in unique if r.run_id not in done]
+    show = sys.stderr.isatty() if show_progress is None else show_progress
+    started = time.perf_counter()
+    trajectories: dict[str, dict] = {}
+    if show:
+        progress(0, len(todo), started, label)
+    futures = {client.submit(execute, r, keep_trajectories, key=f"{label.replace(' ', '_')}-{r.run_id}",
+                             pure=False): r for r in todo}
+    try:
+        for k, future in enumerate(as_completed(futures), 1):
+            run = futures[future]
+            try:
+                row, trajectory = future.result()
+            except Exception as error:
+                row, trajectory = _failure(run, error), None
+            if trajectory is not None:
+                trajectories[run.run_id] = trajectory
+                if table is not None:
+                    row["trajectory"] = str(_save_trajectory(table, run.run_id, trajectory).relative_to(table.parent))
+            done[run.run_id] = row
+            if table is not None:
+                write_table(kept + [done[r.run_id] for r in unique if r.run_id in done], table, csv)
+            if show:
+                progress(k, len(todo), started, label)
+    finally:
+        client.cancel(list(futures))
+    return StudyResult([done[r.run_id] for r in runs], trajectories, len(unique) - len(todo), len(todo))
+
+
+def _save_trajectory(table: Path, run_id: str, trajectory: dict) -> Path:
+    """DIR/trajectories/<run_id>.npz beside the table."""
+    path = table.parent / "trajectories" / f"{run_id}.npz"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **{k: np.asarray(v) for k, v in trajectory.items()})
+    return path
+
+
+def run_points(function: Callable, points: list, jobs: int | None = None, label: str = "points",
+               show_progress: bool | None = None) -> list:
+    """[function(p) for p in points] on an embedded Dask cluster of `jobs` workers (default: one per core, at most
+    one per point), order kept; the first exception is raised."""
+    from distributed import as_completed
+
+    show = sys.stderr.isatty() if show_progress is None else show_progress
+    started = time.perf_counter()
+    with connect(None, min(len(points), jobs or os.cpu_count() or 1)) as client:
+        futures = client.map(function, points, pure=False)
+        for k, _ in enumerate(as_completed(futures), 1):
+            if show:
+                progress(k, len(points), started, label)
+        return client.gather(futures)
+
+
+def run_local(runs: list[Run], workers: int | None = None, scheduler: str | None = None, label: str = "study",
+              keep_trajectories: bool = False, show_progress: bool | None = None) -> StudyResult:
+    """run_study on a client of its own (embedded unless a scheduler is given); refuses a failed run (for the
+    commands whose outputs need every run: the seed's figures)."""
+    with connect(scheduler, workers or min(len(runs), os.cpu_count() or 1)) as client:
+        result = run_study(runs, client, keep_trajectories=keep_trajectories, show_progress=show_progress,
+                           label=label)
+    failed = [row for row in result.rows if row["status"] != "ok"]
+    if failed:
+        inputs = ", ".join(f"{k}={v}" for k, v in runs[result.rows.index(failed[0])].inputs.items())
+        raise StudyError(f"{label}: {len(failed)} of {len(runs)} runs failed; the first ({inputs}): {failed[0]['error']}")
+    return result

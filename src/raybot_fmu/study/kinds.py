@@ -1,0 +1,31 @@
+"""The kinds of run a `raybot-fmu study` can vary: each an experiment's run function and its metrics.
+
+A kind's settings are its function's keyword parameters (their defaults are the settings' defaults):
+  swim      experiments.tailbeat.steady_swim  (Fig. 10's point: tail amplitude, cruise speed, Strouhal number)
+  glide     experiments.glide.glide           (Fig. 5's point: glide angle and speed of a ballasted glide)
+  maneuver  experiments.maneuvers.maneuver    (Fig. 11's runs: where a straight swim, turn or dive ends)
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from ..experiments import glide, maneuvers, tailbeat
+
+
+@dataclass(frozen=True)
+class Kind:
+    function: Callable
+    metrics: tuple[str, ...]
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The function's keyword parameters and their defaults (all but the vehicle spec)."""
+        parameters = list(inspect.signature(self.function).parameters.values())[1:]
+        return {p.name: p.default for p in parameters}
+
+
+KINDS = {"swim": Kind(tailbeat.steady_swim, tailbeat.COLUMNS), "glide": Kind(glide.glide, glide.COLUMNS),
+         "maneuver": Kind(maneuvers.maneuver, maneuvers.METRICS)}
