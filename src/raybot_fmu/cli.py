@@ -174,7 +174,8 @@ def _cil(args) -> int:
         print(f"raybot-fmu: error: {exc.args[0]}", file=sys.stderr)
         return 2
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
-    results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build)
+    results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
+                                 scheduler=args.scheduler)
     print(table(results, skipped))
     if args.out is not None:
         paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
@@ -448,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     cil.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: the whole suite)")
     cil.add_argument("--out", type=_out_folder, default=Path("cil"), help="folder of the plots (default ./cil)")
     cil.add_argument("--jobs", type=_count, default=2, help="scenarios run in parallel (default 2)")
+    cil.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                     help="run the scenarios on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else "
+                          "embedded); the plant .ssp and the controller FMU travel with each scenario")
     builds(cil, "the plant's FMUs")
     cil.set_defaults(handler=_cil)
 

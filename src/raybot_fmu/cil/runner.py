@@ -16,7 +16,6 @@ import math
 import subprocess
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
@@ -30,6 +29,7 @@ from ..fmi.build import ensure_system
 from ..fmi.ssp import Element, ssv_xml
 from ..multibody.fmu import initial_ports
 from ..spatial import quat_to_euler
+from ..study.engine import run_points
 from . import metrics as mt
 from .scenarios import SUITE, Scenario
 
@@ -98,21 +98,41 @@ def _parameter_elements(scenario: Scenario, hydro_ports, dynamics_ports) -> list
     return elements
 
 
-def _config(scenario: Scenario, ssp: Path, controller: Path, contract, root: str, work: Path, hydro_ports,
-            dynamics_ports, step_size: float | None) -> dict:
+def _config(scenario: Scenario, contract, root: str, hydro_ports, dynamics_ports, step_size: float | None) -> dict:
+    """The child's configuration of one scenario (without the files: co_simulate places them)."""
     defaults = {p.name: p.start for p in contract.references}
     times = sorted({0.0} | {start for _, start, _ in scenario.references})
     schedule = {f"controller.{n}": [[tt, scenario.reference(n, tt, defaults[n])] for tt in times] for n in defaults}
-    parameters = None
     elements = _parameter_elements(scenario, hydro_ports, dynamics_ports)
-    if elements:
-        parameters = work / f"{scenario.name}.ssv"
-        parameters.write_bytes(ssv_xml(scenario.name, elements))
     names = [f"dynamics.{root}.q[{k}]" for k in range(1, 5)] + [f"dynamics.{root}.v[1]", f"dynamics.{root}.r[3]"] + \
         [f"controller.{p.name}" for p in contract.commands]
-    return {"ssp": str(ssp), "controller": str(Path(controller).resolve()), "duration": scenario.duration,
-            "schedule": schedule, "parameters": str(parameters) if parameters else None, "names": names,
+    return {"scenario": scenario.name, "duration": scenario.duration, "schedule": schedule, "names": names,
+            "parameters": ssv_xml(scenario.name, elements).decode() if elements else None,
             "output_interval": OUTPUT_INTERVAL, "step_size": step_size}
+
+
+def co_simulate(point: tuple[dict, bytes, str, bytes]) -> dict[str, np.ndarray]:
+    """One scenario's co-simulation (a task of the study engine, on any Dask worker): the child's config, the
+    plant .ssp's bytes, the controller FMU's file name and bytes travel with it; child.py runs it in a fresh
+    process in a temporary folder. Returns the recorded arrays; raises CilError naming the scenario."""
+    cfg, ssp, controller_name, controller = point
+    with tempfile.TemporaryDirectory(prefix="raybot_cil_") as tmp:
+        work = Path(tmp)
+        (work / "plant.ssp").write_bytes(ssp)
+        (work / controller_name).write_bytes(controller)
+        cfg = {**cfg, "ssp": str(work / "plant.ssp"), "controller": str(work / controller_name)}
+        if cfg["parameters"] is not None:
+            (work / "scenario.ssv").write_text(cfg["parameters"])
+            cfg["parameters"] = str(work / "scenario.ssv")
+        (work / "config.json").write_text(json.dumps(cfg))
+        out = work / "out.npz"
+        done = subprocess.run([sys.executable, "-m", "raybot_fmu.cil.child", str(work / "config.json"), str(out)],
+                              capture_output=True, text=True)
+        if not out.is_file():
+            error = Path(str(out) + ".error")
+            message = error.read_text() if error.is_file() else done.stderr[-2000:]
+            raise CilError(f"scenario '{cfg['scenario']}': the co-simulation failed: {message}")
+        return dict(np.load(out))
 
 
 def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndarray]:
@@ -130,9 +150,10 @@ def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndar
 
 def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] = SUITE, *, jobs: int = 2,
               step_size: float | None = None, cache_dir: Path | None = None,
-              build: str | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
+              build: str | None = None, scheduler: str | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
     """Check the FMU against the contract, then run the scenarios in the plant SSP of the `build` (default
-    fmi.build.default_build()); returns (results, skipped scenarios)."""
+    fmi.build.default_build()), each a task of the study engine (`jobs` local workers, or the `scheduler`'s
+    cluster); returns (results, skipped scenarios)."""
     path, spec = vehicle_file(vehicle)
     contract = controller_contract(path)
     require_fmu(Path(controller_fmu), contract)
@@ -142,25 +163,14 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
     hydro = next(c for c in components_for(spec) if c.name == "hydro").create(path).ports
     dynamics = initial_ports(spec)
     servo = spec.actuator.servo
-    with tempfile.TemporaryDirectory(prefix="raybot_cil_") as tmp:
-        work = Path(tmp)
-
-        def one(s: Scenario) -> ScenarioResult:
-            cfg = _config(s, ssp, controller_fmu, contract, spec.root, work, hydro, dynamics, step_size)
-            (work / f"{s.name}.json").write_text(json.dumps(cfg))
-            out = work / f"{s.name}.npz"
-            done = subprocess.run([sys.executable, "-m", "raybot_fmu.cil.child", str(work / f"{s.name}.json"), str(out)],
-                                  capture_output=True, text=True)
-            if not out.is_file():
-                error = Path(str(out) + ".error")
-                message = error.read_text() if error.is_file() else done.stderr[-2000:]
-                raise CilError(f"scenario '{s.name}': the co-simulation failed: {message}")
-            raw = dict(np.load(out))
-            result = evaluate(s, _signals(raw, s, cfg, spec.root), servo.travel, servo.no_load_speed)
-            result.wall_time = float(raw["wall_time"])
-            return result
-        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-            results = list(pool.map(one, runnable))
+    configs = [_config(s, contract, spec.root, hydro, dynamics, step_size) for s in runnable]
+    plant, controller = ssp.read_bytes(), Path(controller_fmu).read_bytes()
+    raws = run_points(co_simulate, [(cfg, plant, Path(controller_fmu).name, controller) for cfg in configs],
+                      jobs, label="CIL scenarios", scheduler=scheduler) if runnable else []
+    results = []
+    for s, cfg, raw in zip(runnable, configs, raws):
+        results.append(evaluate(s, _signals(raw, s, cfg, spec.root), servo.travel, servo.no_load_speed))
+        results[-1].wall_time = float(raw["wall_time"])
     return results, skipped
 
 

@@ -93,7 +93,7 @@ def connect(scheduler: str | None = None, workers: int | None = None) -> Iterato
             yield client
         return
     with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
 
 
@@ -172,14 +172,14 @@ def _save_trajectory(table: Path, run_id: str, trajectory: dict) -> Path:
 
 
 def run_points(function: Callable, points: list, jobs: int | None = None, label: str = "points",
-               show_progress: bool | None = None) -> list:
+               show_progress: bool | None = None, scheduler: str | None = None) -> list:
     """[function(p) for p in points] on an embedded Dask cluster of `jobs` workers (default: one per core, at most
-    one per point), order kept; the first exception is raised."""
+    one per point) or the `scheduler`'s, order kept; the first exception is raised."""
     from distributed import as_completed
 
     show = sys.stderr.isatty() if show_progress is None else show_progress
     started = time.perf_counter()
-    with connect(None, min(len(points), jobs or os.cpu_count() or 1)) as client:
+    with connect(scheduler, min(len(points), jobs or os.cpu_count() or 1)) as client:
         futures = client.map(function, points, pure=False)
         for k, _ in enumerate(as_completed(futures), 1):
             if show:

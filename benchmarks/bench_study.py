@@ -1,0 +1,60 @@
+"""Runs per minute of the Fig. 10 sweep as a study on Dask (1, 2, 4 workers) against a plain local loop.
+
+Run:  .venv/bin/python benchmarks/bench_study.py [--duration 4] [--workers 1,2,4]
+
+The sweep is the runs of `raybot-fmu sweep tailbeat` (raybot_tail, f = 0.5, 1, ..., 3 Hz, dt = 2 ms) with
+`--duration` s swims. The plain loop calls experiments.tailbeat.steady_swim on each run in this process; a
+study runs the same runs through study.engine.run_study on an embedded LocalCluster of n worker processes
+(started before the clock, so the cluster's start-up is reported apart). Overhead per run = (study at 1
+worker - plain loop) / runs: what Dask, shipping the vehicle document and rebuilding the spec cost per run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+from raybot_fmu.experiments.tailbeat import steady_swim
+from raybot_fmu.study.engine import Run, connect, execute, run_study
+from raybot_fmu.vehicle.overrides import read_document, spec_of
+
+FREQUENCIES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run (default 4)")
+    parser.add_argument("--workers", default="1,2,4", help="worker counts (default 1,2,4)")
+    args = parser.parse_args()
+    document = read_document("raybot_tail")
+    settings = dict(amplitude=None, duration=args.duration, window=args.duration / 2, step_size=2e-3)
+    runs = [Run(steady_swim, document, settings={**settings, "frequency": f}) for f in FREQUENCIES]
+    execute(runs[0])  # this process's first run traces the step functions: not timed
+
+    t0 = time.perf_counter()
+    for run in runs:
+        steady_swim(spec_of(document, {}), **run.settings)
+    loop = time.perf_counter() - t0
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {len(runs)} runs of {args.duration:g} s")
+    print("| how | runs/min | s per run | cluster start [s] |")
+    print("|---|---|---|---|")
+    print(f"| plain loop, this process | {60 * len(runs) / loop:.1f} | {loop / len(runs):.2f} | - |")
+    per_run = {}
+    for n in (int(w) for w in args.workers.split(",")):
+        t0 = time.perf_counter()
+        with connect(workers=n) as client:
+            start = time.perf_counter() - t0
+            client.run(lambda: execute(runs[0]))  # each worker traces once, as this process did: not timed
+            t0 = time.perf_counter()
+            result = run_study(runs, client, show_progress=False)
+            wall = time.perf_counter() - t0
+        assert all(r["status"] == "ok" for r in result.rows), [r["error"] for r in result.rows]
+        per_run[n] = wall / len(runs)
+        print(f"| study, {n} worker{'s' if n > 1 else ''} | {60 * len(runs) / wall:.1f} | {per_run[n]:.2f} | {start:.1f} |")
+    if 1 in per_run:
+        print(f"overhead per run (study at 1 worker - plain loop): {per_run[1] - loop / len(runs):+.3f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,141 @@
+"""The study runner: its design (grid, sample), dotted-key overrides, failed runs as rows, resuming a killed study,
+the plot of a table. Runs are 0.5 s swims of raybot_tail at dt = 2.5 ms."""
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from raybot_fmu.cli import main
+from raybot_fmu.experiments.tailbeat import steady_swim
+from raybot_fmu.study.design import DesignError, parse_sample, parse_set, runs
+from raybot_fmu.study.engine import Run, connect, run_study
+from raybot_fmu.study.table import read_table
+from raybot_fmu.vehicle.overrides import OverrideError, check_keys, read_document, spec_of
+
+SWIM = dict(duration=0.5, window=0.25, step_size=2.5e-3)
+SWIM_ARGS = [f"--set={k}={v}" for k, v in SWIM.items()]
+
+
+def test_grid_ranges_lists_and_their_product():
+    assert parse_set("tail_root.stiffness=0.5:2:4") == ("tail_root.stiffness", [0.5, 1.0, 1.5, 2.0])
+    assert parse_set("name=straight,turn") == ("name", ["straight", "turn"])
+    assert parse_set("controller.speed.enabled=true") == ("controller.speed.enabled", [True])
+    points = runs([parse_set("a=1,2,3"), parse_set("b=0:1:2")])
+    assert points == [{"a": a, "b": b} for a in (1, 2, 3) for b in (0.0, 1.0)]
+    with pytest.raises(DesignError, match="n must be an integer >= 1"):
+        parse_set("a=0:1:0")
+    with pytest.raises(DesignError, match="given twice"):
+        runs([parse_set("a=1"), parse_set("a=2")])
+
+
+def test_sample_is_reproducible_within_its_bounds_and_crossed_with_the_grid():
+    samples = [parse_sample("current=uniform(0, 0.2)"), parse_sample("k=loguniform(0.1,10)")]
+    first = runs([parse_set("f=1,2")], samples, n=50, seed=1)
+    assert first == runs([parse_set("f=1,2")], samples, n=50, seed=1) != runs([parse_set("f=1,2")], samples, n=50, seed=2)
+    assert len(first) == 100 and [p["f"] for p in first[:4]] == [1, 2, 1, 2]
+    current = np.array([p["current"] for p in first])
+    k = np.array([p["k"] for p in first])
+    assert current.min() >= 0 and current.max() < 0.2 and 0.1 <= k.min() and k.max() < 10
+    assert np.log10(k).min() < -0.5 and np.log10(k).max() > 0.5  # log-uniform: spread over both decades
+    with pytest.raises(DesignError, match="--n"):
+        runs([], samples, n=0)
+    with pytest.raises(DesignError, match="uniform"):
+        parse_sample("k=normal(0,1)")
+
+
+def test_an_override_changes_the_vehicle_and_a_misspelt_key_is_named_with_the_closest_one():
+    document = read_document("raybot_tail")
+    joint = lambda spec: next(j for j in spec.joints if j.name == "tail_root")
+    assert joint(spec_of(document, {})).stiffness == pytest.approx((1.894,))
+    assert joint(spec_of(document, {"tail_root.stiffness": 2.5})).stiffness == pytest.approx((2.5,))
+    assert spec_of(document, {"controller.amplitude": 0.3}).controller.amplitude == 0.3
+    with pytest.raises(OverrideError, match="'tail_root.stifness'.*did you mean 'stiffness'"):
+        check_keys(document, {"tail_root.stifness": 1.0})
+    with pytest.raises(OverrideError, match="'tail_rot' is neither.*did you mean 'tail_root'"):
+        check_keys(document, {"tail_rot.stiffness": 1.0})
+    check_keys(document, {"tail_root.stiffness": -1.0})  # a known key: a bad value fails its run, not the study
+
+
+def test_the_content_hash_follows_the_content_not_the_path(tmp_path):
+    source = Path(read_document("raybot_tail").source)
+    copy = tmp_path / "copy.toml"
+    shutil.copy(source, copy)
+    assert read_document(copy).content_hash == read_document("raybot_tail").content_hash
+    copy.write_text(source.read_text().replace("stiffness = 1.894", "stiffness = 1.9"))
+    assert read_document(copy).content_hash != read_document("raybot_tail").content_hash
+
+
+def test_study_refuses_an_unknown_key_in_one_line_before_running(tmp_path, capsys):
+    assert main(["study", "raybot_tail", "--set", "tail_root.stifness=1,2", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and err.startswith("raybot-fmu: error:") and "did you mean 'stiffness'" in err
+    assert main(["study", "raybot_tail", "--set", "frequncy=1,2", "--out", str(tmp_path)]) == 2
+    assert "did you mean 'frequency'" in capsys.readouterr().err
+    assert main(["study", "raybot_tail", "--set", "frequency=1", "--metric", "strouhall", "--out", str(tmp_path)]) == 2
+    assert "did you mean 'strouhal'" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_failing_run_is_a_row_with_its_error_and_the_others_complete(tmp_path):
+    document = read_document("raybot_tail")
+    study = [Run(steady_swim, document, {"tail_root.stiffness": k}, {**SWIM, "frequency": 2.0, "amplitude": None})
+             for k in (1.894, -1.0, 1.0)]
+    with connect(workers=2) as client:
+        result = run_study(study, client, tmp_path / "study.parquet")
+    ok, bad, soft = result.rows
+    assert (ok["status"], bad["status"], soft["status"]) == ("ok", "failed", "ok")
+    assert "tail_root" in bad["error"] and "stiffness" in bad["error"] and "non-negative" in bad["error"]
+    assert all(math.isfinite(r[m]) for r in (ok, soft) for m in ("tail_amplitude_m", "cruise_speed_m_s"))
+    assert ok["tail_amplitude_m"] != soft["tail_amplitude_m"]  # the stiffness reached the physics
+    table = read_table(tmp_path / "study.parquet")
+    assert [r["run_id"] for r in table] == [r.run_id for r in study]
+    assert table[1]["error"] == bad["error"] and table[1]["cruise_speed_m_s"] is None
+
+
+def _study(out: Path, *extra) -> list[str]:
+    return [sys.executable, "-m", "raybot_fmu.cli", "study", "raybot_tail", "--set", "frequency=1.5,2,2.5,3",
+            *SWIM_ARGS, "--workers", "1", "--no-progress", "--out", str(out), *extra]
+
+
+def test_a_killed_study_resumes_and_runs_only_the_missing_runs(tmp_path):
+    table = tmp_path / "study.parquet"
+    first = subprocess.Popen(_study(tmp_path), start_new_session=True, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 600
+        while not table.is_file() and first.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)  # the study, its local cluster and its workers
+        first.wait()
+    before = read_table(table)
+    assert 1 <= len(before) < 4 and all(r["status"] == "ok" for r in before)
+    second = subprocess.run(_study(tmp_path), capture_output=True, text=True, timeout=900)
+    assert second.returncode == 0, second.stderr
+    assert f"4 swim runs on an embedded local cluster: {len(before)} already in {table}, ran {4 - len(before)}" \
+        in second.stdout
+    after = read_table(table)
+    assert sorted(r["frequency"] for r in after) == [1.5, 2, 2.5, 3] and all(r["status"] == "ok" for r in after)
+    kept = {r["run_id"]: r for r in after}
+    assert all(kept[r["run_id"]] == r for r in before)  # the same rows (wall times too): not run again
+
+
+def test_plot_draws_a_metric_against_an_input_and_names_an_unknown_column(tmp_path, capsys):
+    rows = [{"run_id": str(i), "vehicle": "v", "frequency": f, "k": k, "strouhal": f * k, "status": "ok"}
+            for i, (f, k) in enumerate([(1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (2.0, 2.0)])]
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "study.parquet")
+    assert main(["plot", str(tmp_path), "--x", "frequency", "--y", "strouhal", "--hue", "k", "--out", str(tmp_path)]) == 0
+    png = tmp_path / "plot_strouhal_vs_frequency_by_k.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["plot", str(tmp_path), "--x", "frequencyy", "--y", "strouhal"]) == 2
+    assert "--x 'frequencyy': not a column" in capsys.readouterr().err
