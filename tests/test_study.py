@@ -84,12 +84,12 @@ def test_study_refuses_an_unknown_key_in_one_line_before_running(tmp_path, capsy
     assert not list(tmp_path.iterdir())
 
 
-def test_a_failing_run_is_a_row_with_its_error_and_the_others_complete(tmp_path):
+def test_a_failing_run_is_a_row_with_its_error_and_the_others_complete_with_their_trajectories(tmp_path):
     document = read_document("raybot_tail")
     study = [Run(steady_swim, document, {"tail_root.stiffness": k}, {**SWIM, "frequency": 2.0, "amplitude": None})
              for k in (1.894, -1.0, 1.0)]
     with connect(workers=2) as client:
-        result = run_study(study, client, tmp_path / "study.parquet")
+        result = run_study(study, client, tmp_path / "study.parquet", keep_trajectories=True)
     ok, bad, soft = result.rows
     assert (ok["status"], bad["status"], soft["status"]) == ("ok", "failed", "ok")
     assert "tail_root" in bad["error"] and "stiffness" in bad["error"] and "non-negative" in bad["error"]
@@ -98,6 +98,9 @@ def test_a_failing_run_is_a_row_with_its_error_and_the_others_complete(tmp_path)
     table = read_table(tmp_path / "study.parquet")
     assert [r["run_id"] for r in table] == [r.run_id for r in study]
     assert table[1]["error"] == bad["error"] and table[1]["cruise_speed_m_s"] is None
+    assert table[1]["trajectory"] is None and set(result.trajectories) == {ok["run_id"], soft["run_id"]}
+    kept = np.load(tmp_path / ok["trajectory"])
+    assert kept["time"][-1] == pytest.approx(SWIM["duration"]) and kept["r"].shape == (kept["time"].size, 3, 3)
 
 
 def _study(out: Path, *extra) -> list[str]:
