@@ -5,8 +5,11 @@ Run:  .venv/bin/python benchmarks/bench_study.py [--duration 4] [--workers 1,2,4
 The sweep is the runs of `raybot-fmu sweep tailbeat` (raybot_tail, f = 0.5, 1, ..., 3 Hz, dt = 2 ms) with
 `--duration` s swims. The plain loop calls experiments.tailbeat.steady_swim on each run in this process; a
 study runs the same runs through study.engine.run_study on an embedded LocalCluster of n worker processes
-(started before the clock, so the cluster's start-up is reported apart). Overhead per run = (study at 1
-worker - plain loop) / runs: what Dask, shipping the vehicle document and rebuilding the spec cost per run.
+(started before the clock, so the cluster's start-up is reported apart). The plain loop is timed before and
+after the studies (the machine's load drifts). Overhead per run, two ways: the 1-worker study's seconds per
+run minus the plain loop's (mean of its two timings), and -- within the same study, immune to the drift --
+its seconds per run minus the mean time a run took on its worker (the row's wall_time_s): what Dask and
+shipping the run (vehicle document, inputs, row) cost.
 """
 
 from __future__ import annotations
@@ -32,15 +35,18 @@ def main() -> None:
     runs = [Run(steady_swim, document, settings={**settings, "frequency": f}) for f in FREQUENCIES]
     execute(runs[0])  # this process's first run traces the step functions: not timed
 
-    t0 = time.perf_counter()
-    for run in runs:
-        steady_swim(spec_of(document, {}), **run.settings)
-    loop = time.perf_counter() - t0
+    def plain_loop() -> float:
+        t0 = time.perf_counter()
+        for run in runs:
+            steady_swim(spec_of(document, {}), **run.settings)
+        return time.perf_counter() - t0
+
+    loops = [plain_loop()]
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {len(runs)} runs of {args.duration:g} s")
     print("| how | runs/min | s per run | cluster start [s] |")
     print("|---|---|---|---|")
-    print(f"| plain loop, this process | {60 * len(runs) / loop:.1f} | {loop / len(runs):.2f} | - |")
-    per_run = {}
+    print(f"| plain loop, this process | {60 * len(runs) / loops[0]:.1f} | {loops[0] / len(runs):.2f} | - |")
+    per_run, in_study = {}, {}
     for n in (int(w) for w in args.workers.split(",")):
         t0 = time.perf_counter()
         with connect(workers=n) as client:
@@ -51,9 +57,14 @@ def main() -> None:
             wall = time.perf_counter() - t0
         assert all(r["status"] == "ok" for r in result.rows), [r["error"] for r in result.rows]
         per_run[n] = wall / len(runs)
+        in_study[n] = per_run[n] - sum(r["wall_time_s"] for r in result.rows) / len(runs) / n
         print(f"| study, {n} worker{'s' if n > 1 else ''} | {60 * len(runs) / wall:.1f} | {per_run[n]:.2f} | {start:.1f} |")
+    loops.append(plain_loop())
+    print(f"| plain loop again | {60 * len(runs) / loops[1]:.1f} | {loops[1] / len(runs):.2f} | - |")
     if 1 in per_run:
-        print(f"overhead per run (study at 1 worker - plain loop): {per_run[1] - loop / len(runs):+.3f} s")
+        print(f"overhead per run: study at 1 worker - plain loop (mean of both): "
+              f"{per_run[1] - sum(loops) / 2 / len(runs):+.3f} s; within the 1-worker study (s per run - mean "
+              f"worker time of a run): {in_study[1]:+.3f} s")
 
 
 if __name__ == "__main__":

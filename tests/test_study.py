@@ -81,6 +81,15 @@ def test_study_refuses_an_unknown_key_in_one_line_before_running(tmp_path, capsy
     assert "did you mean 'frequency'" in capsys.readouterr().err
     assert main(["study", "raybot_tail", "--set", "frequency=1", "--metric", "strouhall", "--out", str(tmp_path)]) == 2
     assert "did you mean 'strouhal'" in capsys.readouterr().err
+    for args, message in ((["--sample", "k.x=uniform(0,1)", "--n", "2", "--seed", "-1"], "--seed must be >= 0"),
+                          (["--workers", "0"], "--workers must be at least 1"),
+                          (["--set", "frequency=1:2"], "a range is start:stop:n"),
+                          (["--kind", "glide", "--set", "frequency=1"], "not a setting of this kind")):
+        assert main(["study", "raybot_tail", *args, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, err
+    assert main(["plot", str(tmp_path / "nothing.parquet"), "--x", "a", "--y", "b"]) == 2
+    assert "nothing.parquet: no such study table" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
 

@@ -100,6 +100,8 @@ def runs(grid: list[tuple[str, list]], samples: list[tuple[str, str, float, floa
         raise DesignError(f"the key '{repeated[0]}' is given twice (--set/--sample)")
     if samples and n < 1:
         raise DesignError("--sample needs --n, the number of sampled points (>= 1)")
+    if seed < 0:
+        raise DesignError(f"--seed must be >= 0, got {seed}")
     rng = np.random.default_rng(seed)
     drawn = {}
     for key, dist, a, b in samples:
