@@ -5,8 +5,8 @@ Run:  .venv/bin/python benchmarks/bench_study.py [--duration 4] [--workers 1,2,4
 The sweep is the runs of `raybot-fmu sweep tailbeat` (raybot_tail, f = 0.5, 1, ..., 3 Hz, dt = 2 ms) with
 `--duration` s swims. The plain loop calls experiments.tailbeat.steady_swim on each run in this process; a
 study runs the same runs through study.engine.run_study on an embedded LocalCluster of n worker processes
-(started before the clock, so the cluster's start-up is reported apart). The plain loop is timed before and
-after the studies (the machine's load drifts). Overhead per run, two ways: the 1-worker study's seconds per
+(started before the clock, so the cluster's start-up is reported apart). The plain loop runs once untimed
+(warm-up), then is timed before and after the studies (the machine's load drifts). Overhead per run, two ways: the 1-worker study's seconds per
 run minus the plain loop's (mean of its two timings), and -- within the same study, immune to the drift --
 its seconds per run minus the mean time a run took on its worker (the row's wall_time_s): what Dask and
 shipping the run (vehicle document, inputs, row) cost.
@@ -41,6 +41,7 @@ def main() -> None:
             steady_swim(spec_of(document, {}), **run.settings)
         return time.perf_counter() - t0
 
+    plain_loop()  # warm-up, not timed: this process's first runs pay one-time costs (measured 3x slower)
     loops = [plain_loop()]
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {len(runs)} runs of {args.duration:g} s")
     print("| how | runs/min | s per run | cluster start [s] |")
