@@ -4,8 +4,9 @@ The plant is the vehicle's own .ssp (built on demand, cached); our master runs i
 `controller` element replaced by the given FMU and the scenario's references set on its inputs; its
 current (hydro.current[1..3]) and initial speed (dynamics.initial.v[1]) go in as a parameter set (.ssv).
 The FMU is checked against the vehicle's controller contract first (refused before any simulation).
-Each scenario runs in a child process (`child.py`: pythonfmu FMUs can abort at process exit), `jobs`
-at a time. Signals: heading = yaw of the root body (unwrapped), speed = its forward velocity,
+Each scenario is a task of the study engine (`co_simulate`, on a local or remote Dask worker, `jobs` local
+workers at a time) that runs it in a child process (`child.py`: pythonfmu FMUs can abort at process exit),
+the plant .ssp and the controller FMU shipped to it as bytes. Signals: heading = yaw of the root body (unwrapped), speed = its forward velocity,
 depth = -z; averaged over `AVERAGE` s (the tailbeat's oscillation) before the metrics.
 """
 
