@@ -98,6 +98,15 @@ def test_rows_through_the_scheduler_equal_the_embedded_rows(cluster, embedded, t
     assert _same(rows, embedded)
 
 
+def test_the_environment_names_the_scheduler_when_no_option_does(cluster, embedded, tmp_path, capsys, monkeypatch):
+    address, _ = cluster
+    monkeypatch.setenv("RAYBOT_FMU_SCHEDULER", address)
+    one = [*STUDY[:3], "frequency=2", *STUDY[4:]]
+    assert main([*one, "--out", str(tmp_path)]) == 0
+    assert f"1 swim runs on {address}: 0 already in" in capsys.readouterr().out
+    assert _same(read_table(tmp_path / "study.parquet"), [r for r in embedded if r["frequency"] == 2])
+
+
 def test_killing_a_worker_in_the_middle_of_a_study_loses_no_run(cluster, embedded, tmp_path):
     address, workers = cluster
     table = tmp_path / "study.parquet"
