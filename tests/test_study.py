@@ -119,8 +119,10 @@ def _study(out: Path, *extra) -> list[str]:
 
 def test_a_killed_study_resumes_and_runs_only_the_missing_runs(tmp_path):
     table = tmp_path / "study.parquet"
+    scratch = tmp_path / "tmp"  # the killed study's temporary folders (its workers' scratch space) stay in here
+    scratch.mkdir()
     first = subprocess.Popen(_study(tmp_path), start_new_session=True, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
+                             stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": str(scratch)})
     try:
         deadline = time.monotonic() + 600
         while not table.is_file() and first.poll() is None and time.monotonic() < deadline:

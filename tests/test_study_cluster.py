@@ -59,7 +59,8 @@ def cluster(tmp_path_factory):
         start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
               "--dashboard-address", f"127.0.0.1:{_free_port()}")
         workers = [start(f"worker{k}", "worker", address, "--nworkers", "1", "--nthreads", "1", "--name", f"w{k}",
-                         "--host", "127.0.0.1", "--dashboard-address", f"127.0.0.1:{_free_port()}") for k in (1, 2)]
+                         "--host", "127.0.0.1", "--dashboard-address", f"127.0.0.1:{_free_port()}",
+                         "--local-directory", str(logs)) for k in (1, 2)]
         deadline = time.monotonic() + 120
         while True:  # the scheduler takes a moment to listen
             try:
