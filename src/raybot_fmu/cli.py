@@ -175,7 +175,8 @@ def _cil(args) -> int:
         print(f"raybot-fmu: error: {exc.args[0]}", file=sys.stderr)
         return 2
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
-    results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build)
+    results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
+                                 scheduler=args.scheduler)
     print(table(results, skipped))
     paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
     print(f"wrote {len(paths)} plots to {args.out}")
@@ -391,7 +392,7 @@ def _sweep(args) -> int:
 
     _check_window(args)
     rows = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.stop_time, args.window, args.step_size,
-                          args.jobs, progress=args.progress)
+                          args.jobs, args.scheduler, progress=args.progress)
     csv, png = write_sweep(rows, args.out, args.vehicle)
     print(format_rows(rows, COLUMNS))
     print(f"wrote {csv} and {png}")
@@ -405,7 +406,7 @@ def _glide(args) -> int:
 
     _check_window(args)
     rows = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.stop_time, args.window,
-                       args.step_size, args.jobs, progress=args.progress)
+                       args.step_size, args.jobs, args.scheduler, progress=args.progress)
     csv, png = write_glide(rows, args.out, args.vehicle)
     print(format_rows(rows, COLUMNS))
     print(f"wrote {csv} and {png}")
@@ -420,7 +421,7 @@ def _maneuvers(args) -> int:
     unknown = [n for n in args.names if n not in MANEUVERS]
     if unknown:
         raise RaybotError(f"--names: unknown manoeuvre '{unknown[0]}' (known: {', '.join(MANEUVERS)})")
-    results = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs,
+    results = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs, args.scheduler,
                             progress=args.progress)
     for path in write_maneuvers(results, args.out):
         print(f"wrote {path}")
@@ -560,6 +561,9 @@ def build_parser() -> argparse.ArgumentParser:
     cil.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: the whole suite)")
     out(cil, "cil_<scenario>.png")
     cil.add_argument("--jobs", type=_count, default=2, help="scenarios run in parallel (default 2)")
+    cil.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                     help="run the scenarios on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else "
+                          "embedded); the plant .ssp and the controller FMU travel with each scenario")
     builds(cil, "the plant's FMUs")
     cil.set_defaults(handler=_cil)
 
@@ -594,7 +598,9 @@ def build_parser() -> argparse.ArgumentParser:
         out(p, writes)
         stop_time(p, stop, f"simulated time per {name.removesuffix('s')} run", deprecated=True)
         p.add_argument("--step-size", type=_positive, default=2e-3, help="time step [s] (default 0.002)")
-        p.add_argument("--jobs", type=_count, default=None, help="parallel processes (default: all cores)")
+        p.add_argument("--jobs", type=_count, default=None, help="workers of the embedded Dask cluster (default: all cores)")
+        p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                       help="run on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else embedded)")
         progress(p)
         p.set_defaults(handler=handler)
         return p
@@ -619,6 +625,13 @@ def build_parser() -> argparse.ArgumentParser:
                      "maneuver_<name>.csv and .png", 30.0, "raybot_full for straight and turn, raybot_dive for the dive")
     man.add_argument("--names", type=lambda s: [n.strip() for n in s.split(",")], default=None,
                      help="comma-separated subset of straight,turn,dive")
+
+    from .study import command as study_command, plot as study_plot
+    for name, module, text in (("study", study_command, "a parameter study (grid or sample) on Dask, one table"),
+                               ("plot", study_plot, "plot a metric of a study against an input")):
+        p = sub.add_parser(name, help=text, description=module.__doc__)
+        module.add_arguments(p)
+        p.set_defaults(handler=module.run)
 
     docs = sub.add_parser("docs", help="regenerate docs/fmu-ports.md (ports) or ssp/<vehicle>/ (ssp)")
     docs.add_argument("what", choices=("ports", "ssp"))
