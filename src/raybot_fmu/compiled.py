@@ -8,11 +8,17 @@ CasADi Function. A Function is then evaluated in one of two ways, with the same 
 - `Kernel`: through `Function.buffer()` on numpy arrays bound once (~0.3 us a call plus ~1.5 ns an
   operation in CasADi's virtual machine) — what the Python engine used before whole steps existed,
   still used for the model-level helpers (joint coordinates, forces);
-- `library(...)`: emitted by CasADi's code generator as plain C with no runtime dependency,
+- `loaded(...)`: emitted by CasADi's code generator as plain C with no runtime dependency,
   compiled once per content (cached) with the machine's C compiler and loaded with
   `casadi.external` — 10-20x faster than the virtual machine, and the very code the native FMUs
   carry. Compiled with `-ffp-contract=off` (no fused multiply-add), so the CasADi VM, the loaded
   library and the native FMU give the same bits.
+
+Two caches, in the cache folder (`default_cache_dir`): `compiled/<C key>.so`, keyed by the generated C
+(what the compiler reads), and `traced/<recipe key>.json`, keyed by what the trace reads (a `Recipe`:
+the traced function's name, the content of its arguments and `trace_digest`), naming the libraries of
+its Functions — so a later process loads a step without tracing it (tracing raybot_full's dynamics
+takes 10-20 s; loading its library a few ms).
 
 A component's whole step is a pair of Functions (`StepFunctions`):
   configure(p) -> (x0, y0, c, h_max, status)     once, when the parameters p are known
@@ -25,14 +31,17 @@ as unusable; in step, 1 means the solver stopped at its iteration limit with the
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
+import json
 import math
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import casadi
 import numpy as np
@@ -111,7 +120,11 @@ class Kernel:
 
 def digest(x, h) -> None:
     """Feed the content of x (arrays, dataclasses, dicts, sequences, scalars) to the hash h."""
-    if isinstance(x, np.ndarray):
+    if isinstance(x, np.ndarray) and x.dtype == object:  # by element (the bytes would be addresses)
+        h.update(f"{x.dtype}{x.shape}".encode())
+        for e in x.ravel():
+            digest(e, h)
+    elif isinstance(x, np.ndarray):
         h.update(f"{x.dtype}{x.shape}".encode())
         h.update(np.ascontiguousarray(x).tobytes())
     elif dataclasses.is_dataclass(x):
@@ -127,8 +140,14 @@ def digest(x, h) -> None:
         for v in x:
             digest(v, h)
         h.update(b")")
-    else:
+    elif isinstance(x, _PLAIN):
         h.update(repr(x).encode())
+    else:
+        raise TypeError(f"digest: {type(x).__qualname__} has no content digest (only arrays, dataclasses, dicts, "
+                        "sequences and plain scalars: a repr need not name the content)")
+
+
+_PLAIN = (str, int, float, bool, type(None), slice, np.generic)  # their repr is their content, exactly
 
 
 def content_key(*parts) -> str:
@@ -367,31 +386,124 @@ def compile_c(sources: list[Path], out: Path, include: list[Path] = (), compiler
     return out
 
 
-def library(functions, cache_dir: Path | None = None) -> dict[str, casadi.Function]:
-    """The Functions compiled to C and loaded (casadi.external), by name; cached by their C source.
-
-    Without a C compiler the Functions themselves are returned (CasADi's virtual machine: same results,
-    slower)."""
-    functions = list(functions)
-    source = c_source(functions)
+def compiled_library(function: casadi.Function, cache_dir: Path | None = None) -> Path | None:
+    """The shared library of the Function's C (CasADi's code generator), compiled on a miss and cached by that C
+    source and C_FLAGS; None without a C compiler."""
+    source = c_source([function])
     key = hashlib.sha256((source + repr(C_FLAGS)).encode()).hexdigest()[:24]
     root = (cache_dir or default_cache_dir()) / "compiled"
     path = root / f"{key}.so"
     if not path.is_file():
         if find_compiler() is None:
-            return {f.name(): f for f in functions}
+            return None
         root.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix=f"{key}.", dir=root) as tmp:
             c = Path(tmp) / f"{key}.c"
             c.write_text(source)
             built = compile_c([c], Path(tmp) / path.name)
             os.replace(built, path)
-    return {f.name(): casadi.external(f.name(), str(path)) for f in functions}
+    return path
+
+
+@functools.cache
+def source_digest(root: Path = Path(__file__).parent) -> str:
+    """Digest of the Python sources of a package (default raybot_fmu): names and bytes of every .py file."""
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def trace_digest() -> str:
+    """Digest of what a trace reads besides its arguments: the package's Python sources (the traced physics, every
+    module-level constant and iteration limit, the C generation), and the versions of Python, numpy and casadi
+    (the arithmetic folded while tracing, the graph casadi builds and the C it emits)."""
+    return content_key(source_digest(), sys.version, np.__version__, casadi.__version__)
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """fn(*args), a casadi.Function or a StepFunctions traced from the physics, not yet traced: `loaded` takes
+    its compiled Functions from the cache without calling fn.
+
+    `key` stands for the trace: fn must read nothing but its arguments and the package's modules (no files,
+    environment or mutable globals), so that the trace is a function of (fn's qualified name, the content of
+    args, trace_digest()) — and the key digests exactly these: args by content (`digest`: arrays by dtype,
+    shape and bytes, dataclasses field by field, plain scalars by their exact repr; anything else is refused,
+    never keyed by a repr that might not name its content), fn by name (its code and all code it calls are
+    in source_digest). Equal keys therefore mean equal traces, and a change of any traced constant, argument
+    or source file is a different key (a miss: traced again)."""
+
+    fn: Callable
+    args: tuple
+
+    def __call__(self):
+        return self.fn(*self.args)
+
+    @property
+    def key(self) -> str:
+        return content_key(trace_digest(), f"{self.fn.__module__}.{self.fn.__qualname__}", self.args)[:24]
+
+
+def _functions(result) -> list[casadi.Function]:
+    return [result] if isinstance(result, casadi.Function) else [result.configure, result.step]
+
+
+def _rebuilt(result, functions: list[casadi.Function]):
+    if isinstance(result, casadi.Function):
+        return functions[0]
+    return dataclasses.replace(result, configure=functions[0], step=functions[1])
+
+
+def _from_record(record: dict, root: Path):
+    """The loaded result of a traced/ record, or None if one of its libraries is gone."""
+    paths = [root / "compiled" / f"{key}.so" for _, key in record["libraries"]]
+    if not all(p.is_file() for p in paths):
+        return None
+    functions = [casadi.external(name, str(p)) for (name, _), p in zip(record["libraries"], paths)]
+    if record["kind"] == "function":
+        return functions[0]
+    return StepFunctions(*functions, tuple(record["reasons"]), record["feedthrough"])
+
+
+def loaded(what, cache_dir: Path | None = None, traced_result=None):
+    """`what` (a casadi.Function, a StepFunctions or a Recipe of one) with each Function compiled to C
+    (`compiled_library`: alone in its library, so equal Functions share one) and loaded (casadi.external).
+
+    A Recipe found in traced/ under its key is loaded without tracing; else it is traced (or `traced_result`,
+    its result when the caller has it already, is used), compiled (a library of equal C is reused) and
+    recorded. Without a C compiler the traced Functions themselves are returned (CasADi's virtual machine:
+    same results, slower)."""
+    root = cache_dir or default_cache_dir()
+    record_path = root / "traced" / f"{what.key}.json" if isinstance(what, Recipe) else None
+    if record_path is not None and record_path.is_file():
+        found = _from_record(json.loads(record_path.read_text()), root)
+        if found is not None:
+            return found
+    result = what if not isinstance(what, Recipe) else traced_result if traced_result is not None else what()
+    functions = _functions(result)
+    paths = [compiled_library(f, root) for f in functions]
+    if None in paths:
+        return result
+    if record_path is not None:
+        record = {"recipe": f"{what.fn.__module__}.{what.fn.__qualname__}",
+                  "kind": "function" if isinstance(result, casadi.Function) else "step",
+                  "libraries": [[f.name(), p.stem] for f, p in zip(functions, paths)]}
+        if record["kind"] == "step":
+            record.update(reasons=list(result.reasons), feedthrough=result.feedthrough)
+        record_path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=record_path.parent, suffix=".tmp", delete=False) as tmp:
+            json.dump(record, tmp)
+        os.replace(tmp.name, record_path)  # whole or not at all, whoever writes last
+    return _rebuilt(result, [casadi.external(f.name(), str(p)) for f, p in zip(functions, paths)])
+
+
+def flat_kernel(function: casadi.Function) -> Kernel:
+    """The Function as a Kernel whose buffers are flat arrays of its input and output sizes."""
+    return Kernel(function, [(function.numel_in(k),) for k in range(function.n_in())],
+                  [(function.numel_out(k),) for k in range(function.n_out())])
 
 
 def compiled_kernel(function: casadi.Function) -> Kernel:
-    """The Function compiled to C and loaded (`library`, alone in its library, so equal Functions share one) as a
-    Kernel whose buffers are flat arrays of its input and output sizes."""
-    loaded = library([function])[function.name()]
-    return Kernel(loaded, [(function.numel_in(k),) for k in range(function.n_in())],
-                  [(function.numel_out(k),) for k in range(function.n_out())])
+    """The Function compiled to C and loaded (`loaded`) as a `flat_kernel`."""
+    return flat_kernel(loaded(function))

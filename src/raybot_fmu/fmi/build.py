@@ -37,7 +37,7 @@ from pythonfmu.builder import FmuBuilder
 
 import raybot_fmu
 
-from ..compiled import default_cache_dir, find_compiler, publish
+from ..compiled import default_cache_dir, find_compiler, publish, source_digest
 from ..errors import RaybotError, VehicleFileError
 from ..vehicle.loader import vehicle_sources
 from ..vehicle.validate import TOP
@@ -83,15 +83,6 @@ class {model}(ComponentSlave):
     vehicle_file = {vehicle!r}
     layout = {layout!r}
 '''
-
-
-def source_digest() -> str:
-    """Digest of the raybot_fmu package's Python sources."""
-    h = hashlib.sha256()
-    root = Path(raybot_fmu.__file__).parent
-    for f in sorted(root.rglob("*.py")):
-        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
-    return h.hexdigest()
 
 
 def vehicle_content(vehicle: Path) -> list[str]:

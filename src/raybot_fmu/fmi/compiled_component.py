@@ -2,9 +2,10 @@
 
 The ports declare the layout (parameters p, inputs u, outputs y, in port order, as the Functions take
 them); the output ports' start values become configure's y0 at the parameters' start values. The
-Functions are evaluated compiled (`compiled.library`, each Function in its own library, so a step is
+Functions are evaluated compiled (`compiled.loaded`, each Function in its own library, so a step is
 compiled once whether a component or the monolithic run asks for it: the C the native FMUs carry, or
-CasADi's virtual machine without a compiler), through buffers bound once. configure evaluates configure(p) and
+CasADi's virtual machine without a compiler; a `compiled.Recipe` found in the cache is loaded without
+tracing), through buffers bound once. configure evaluates configure(p) and
 refuses a status k > 0 naming parameter k-1 and the rule it breaks; step evaluates step(x, u, c, h);
 the state is x (and the last outputs), as numpy copies. `status` holds the last step's (code, value).
 """
@@ -16,7 +17,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..compiled import StepFunctions, compiled_kernel
+from ..compiled import StepFunctions, flat_kernel, loaded
 from ..errors import RaybotError
 from .ports import Port
 
@@ -32,16 +33,18 @@ class ParameterValueError(RaybotError):
 class CompiledComponent:
     """`fmi.component.Component` over a StepFunctions pair whose p, u, y follow the ports' order.
 
-    `functions` may be a StepFunctions or a function making one: then it is traced on first use, so that the
-    ports (what the SSD, the docs and the modelDescription need) cost no tracing. The C is compiled on the
-    first configure. `internal_step` given: the component's h_max at the parameters' start values, known
+    `functions` may be a StepFunctions or a `compiled.Recipe` of one: then it is traced on first use of
+    `functions`, so that the ports (what the SSD, the docs and the modelDescription need) cost no tracing, and
+    the first configure loads its compiled Functions from the cache without tracing when they are there (else
+    traces it and compiles the C). `internal_step` given: the component's h_max at the parameters' start values, known
     without tracing; else it is configure's, evaluated by CasADi's virtual machine (no C compiler needed).
     `output_starts`: the output ports' start values are configure's y0 (virtual machine, traced on first
     use of `ports`); False keeps the declared ones (they must equal y0: a test checks it per component)."""
 
     def __init__(self, owner: str, ports: Sequence[Port], functions, *, internal_step: float | None = None,
                  output_starts: bool = True):
-        self.owner, self._ports, self._functions = owner, tuple(ports), functions
+        self.owner, self._ports, self._recipe = owner, tuple(ports), functions
+        self._functions = functions if isinstance(functions, StepFunctions) else None
         self._output_starts, self._internal_step = output_starts, internal_step
         self.parameter_names = [p.name for p in self._ports if p.causality == "parameter"]
         self._configure = self._step = None
@@ -49,18 +52,19 @@ class CompiledComponent:
 
     @property
     def functions(self) -> StepFunctions:
-        if not isinstance(self._functions, StepFunctions):
-            self._functions = self._functions()
-            self._check_sizes()
+        """The traced StepFunctions (traced here on first use for a Recipe)."""
+        if self._functions is None:
+            self._functions = self._checked(self._recipe())
         return self._functions
 
-    def _check_sizes(self) -> None:
+    def _checked(self, functions: StepFunctions) -> StepFunctions:
         kinds = {c: [p for p in self._ports if p.causality == c] for c in ("parameter", "input", "output")}
-        sizes = self._functions.sizes
+        sizes = functions.sizes
         if (len(kinds["parameter"]), len(kinds["input"]), len(kinds["output"])) != (sizes["p"], sizes["u"], sizes["y"]):
             raise ValueError(f"{self.owner}: {len(kinds['parameter'])} parameter, {len(kinds['input'])} input and "
                              f"{len(kinds['output'])} output ports, but the step Functions take p, u, y of sizes "
                              f"{sizes['p']}, {sizes['u']}, {sizes['y']}")
+        return functions
 
     def _defaults(self) -> tuple[np.ndarray, ...]:
         """configure's (x0, y0, c, h_max, status) at the parameters' start values, by the virtual machine."""
@@ -87,12 +91,14 @@ class CompiledComponent:
 
     def configure(self, parameters: Mapping[str, float]) -> None:
         if self._configure is None:
-            self._configure, self._step = compiled_kernel(self.functions.configure), compiled_kernel(self.functions.step)
+            compiled = self._checked(loaded(self._recipe, traced_result=self._functions))
+            self._configure, self._step = flat_kernel(compiled.configure), flat_kernel(compiled.step)
+            self._reasons = compiled.reasons
         p = np.array([parameters[name] for name in self.parameter_names], dtype=float)
         x0, y0, c, h_max, status = (a.copy() for a in self._configure(p))
         if status[0] != 0:
             k = int(status[0]) - 1
-            rule = self.functions.reasons[k] if k < len(self.functions.reasons) else "unusable"
+            rule = self._reasons[k] if k < len(self._reasons) else "unusable"
             raise ParameterValueError(self.owner, self.parameter_names[k], float(p[k]), rule)
         self.x, self.y, self.c, self.internal_step = x0, y0, c, float(h_max[0])
         self.status = np.zeros(2)

@@ -25,7 +25,8 @@ Functions, and the iterations as a graph of them with early exit (compiled.repea
 position tolerance (at most max_iterations checks), the velocity stage likewise. The limit active set is
 a mask over every limited coordinate's row (a row off is decoupled with a unit diagonal: its impulse
 stays 0), so the solver's rows are fixed while tracing. `step` evaluates that Function compiled to C
-(compiled.library); the native RigidBodyDynamics.fmu carries the same C.
+(compiled.loaded: from the cache without tracing when it has it); the native RigidBodyDynamics.fmu
+carries the same C.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ import math
 import casadi
 import numpy as np
 
-from ..compiled import Kernel, column, content_key, library, pack, pattern, repeat_until, sx_function, symbols, unpack
+from ..compiled import (Kernel, Recipe, column, content_key, flat_kernel, loaded, pack, pattern, repeat_until, sx_function,
+                        symbols, unpack)
 from ..errors import DivergedError, refuse_non_finite
 from . import kernels
 from .kernels import NEWTON_STEPS
@@ -292,13 +294,11 @@ def step_function(model: MultibodyModel) -> casadi.Function:
 
 
 def compiled_step(model: MultibodyModel) -> Kernel:
-    """The model's step Function compiled (compiled.library) as a Kernel, its constants bound; kept on the model."""
+    """The model's step Function compiled (compiled.loaded) as a Kernel, its constants bound; kept on the model."""
     def build():
-        function = step_function(model)
-        kernel = Kernel(library([function])[function.name()], [(function.numel_in(i),) for i in range(4)],
-                        [(function.numel_out(i),) for i in range(2)])
-        kernel.inputs[2][...] = constants(model)[constant_pattern(model)]
-        return kernel
+        step = flat_kernel(loaded(Recipe(step_function, (model,))))
+        step.inputs[2][...] = constants(model)[constant_pattern(model)]
+        return step
     return model._kept("_compiled_step", build)
 
 

@@ -20,7 +20,7 @@ import casadi
 import numpy as np
 
 from .. import components as sig
-from ..compiled import StepFunctions, column, content_key, sx_function, symbols
+from ..compiled import Recipe, StepFunctions, column, content_key, sx_function, symbols
 from ..fmi.compiled_component import CompiledComponent
 from ..fmi.ports import Port, parameter_port, vector
 from ..spec import VehicleSpec
@@ -112,5 +112,5 @@ def make_component(vehicle: Path) -> CompiledComponent:
                    "largest joint velocity error after the last step (m/s or rad/s)"),
               Port("converged", "output", "1", "-",
                    "1 if the joint solver met both tolerances in the last step, 0 if it stopped at max_iterations", 1.0)]
-    return CompiledComponent("RigidBodyDynamics", ports, lambda: step_functions(model, spec, setpoint),
+    return CompiledComponent("RigidBodyDynamics", ports, Recipe(step_functions, (model, spec, setpoint)),
                              internal_step=spec.solver.time_step, output_starts=False)
