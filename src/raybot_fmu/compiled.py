@@ -502,8 +502,3 @@ def flat_kernel(function: casadi.Function) -> Kernel:
     """The Function as a Kernel whose buffers are flat arrays of its input and output sizes."""
     return Kernel(function, [(function.numel_in(k),) for k in range(function.n_in())],
                   [(function.numel_out(k),) for k in range(function.n_out())])
-
-
-def compiled_kernel(function: casadi.Function) -> Kernel:
-    """The Function compiled to C and loaded (`loaded`) as a `flat_kernel`."""
-    return flat_kernel(loaded(function))

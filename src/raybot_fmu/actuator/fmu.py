@@ -16,6 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import components as sig
+from ..compiled import Recipe
 from ..fmi.compiled_component import CompiledComponent
 from ..fmi.ports import Port, parameter_port
 from ..multibody import compile_model, initial_state, joint_state
@@ -58,4 +59,4 @@ def make_component(vehicle: Path) -> CompiledComponent:
         ports.append(port(coord, "input", start[name]))
     ports += [sig.joint_effort_port(n.removesuffix(".torque"), "output") if n.endswith(".torque")
               else _output_port(n, actuator.base, actuator.servo.initial) for n in core.output_names]
-    return CompiledComponent("TendonServoActuator", ports, step_functions(actuator, spec.solver.time_step))
+    return CompiledComponent("TendonServoActuator", ports, Recipe(step_functions, (actuator, spec.solver.time_step)))

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..compiled import Kernel, KeepsCompiled, compiled_kernel, whole_step
+from ..compiled import Kernel, KeepsCompiled, Recipe, flat_kernel, loaded, whole_step
 from ..errors import InputValueError
 from ..spatial import as_array, clip, less, where
 from .parameters import parameter_rules, parameter_values, parameters, with_parameters
@@ -173,7 +173,7 @@ def step_functions(spec: ActuatorSpec, time_step: float, n: int | None = None):
 def _compiled_step(model: ActuatorModel, n: int) -> Kernel:
     """The model's whole step with n sub-steps compiled, kept on it (p = the model's own parameter values)."""
     return model._kept(f"_compiled_step_{n}",
-                       lambda: compiled_kernel(step_functions(model.spec, n * model.max_substep, n).step))
+                       lambda: flat_kernel(loaded(Recipe(step_functions, (model.spec, n * model.max_substep, n))).step))
 
 
 def _check_inputs(model: ActuatorModel, command, q, qdot, dt, t) -> None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import components as sig
+from ..compiled import Recipe
 from ..fmi.compiled_component import CompiledComponent
 from ..fmi.ports import Port, parameter_port
 from ..multibody import compile_model, initial_state, joint_state
@@ -63,4 +64,4 @@ def controller_ports(vehicle: Path) -> tuple[Port, ...]:
 def make_component(vehicle: Path) -> CompiledComponent:
     spec = load_vehicle(vehicle)
     return CompiledComponent("TailbeatController", controller_ports(vehicle),
-                             step_functions(spec.controller, spec.solver.time_step))
+                             Recipe(step_functions, (spec.controller, spec.solver.time_step)))

@@ -30,7 +30,7 @@ from dataclasses import dataclass, fields
 import casadi
 import numpy as np
 
-from ..compiled import Kernel, KeepsCompiled, compiled_kernel, whole_step
+from ..compiled import Kernel, KeepsCompiled, Recipe, flat_kernel, loaded, whole_step
 from ..errors import InputValueError
 from ..spatial import clip, less, quat_normalize, quat_to_euler, sign, where
 from .parameters import FILTERS, parameter_rules, parameter_values, parameters, with_parameters
@@ -186,7 +186,7 @@ def step_functions(spec: ControllerSpec, time_step: float):
 
 def _compiled_step(model: ControllerModel) -> Kernel:
     """The model's whole step compiled, kept on it (p = the model's own parameter values)."""
-    return model._kept("_compiled_step", lambda: compiled_kernel(step_functions(model.spec, math.inf).step))
+    return model._kept("_compiled_step", lambda: flat_kernel(loaded(Recipe(step_functions, (model.spec, math.inf))).step))
 
 
 def _check(model: ControllerModel, measurements, references, dt, t):

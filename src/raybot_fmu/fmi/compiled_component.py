@@ -35,11 +35,11 @@ class CompiledComponent:
 
     `functions` may be a StepFunctions or a `compiled.Recipe` of one: then it is traced on first use of
     `functions`, so that the ports (what the SSD, the docs and the modelDescription need) cost no tracing, and
-    the first configure loads its compiled Functions from the cache without tracing when they are there (else
-    traces it and compiles the C). `internal_step` given: the component's h_max at the parameters' start values, known
-    without tracing; else it is configure's, evaluated by CasADi's virtual machine (no C compiler needed).
-    `output_starts`: the output ports' start values are configure's y0 (virtual machine, traced on first
-    use of `ports`); False keeps the declared ones (they must equal y0: a test checks it per component)."""
+    the first configure (or `ports`, `internal_step`) loads its compiled Functions from the cache without
+    tracing when they are there (else traces it and compiles the C; without a C compiler CasADi's virtual
+    machine evaluates them). `internal_step` given: the component's h_max at the parameters' start values,
+    known without loading; else it is configure's. `output_starts`: the output ports' start values are
+    configure's y0; False keeps the declared ones (they must equal y0: a test checks it per component)."""
 
     def __init__(self, owner: str, ports: Sequence[Port], functions, *, internal_step: float | None = None,
                  output_starts: bool = True):
@@ -47,7 +47,7 @@ class CompiledComponent:
         self._functions = functions if isinstance(functions, StepFunctions) else None
         self._output_starts, self._internal_step = output_starts, internal_step
         self.parameter_names = [p.name for p in self._ports if p.causality == "parameter"]
-        self._configure = self._step = None
+        self._compiled = self._configure = self._step = None
         self.status = np.zeros(2)
 
     @property
@@ -66,10 +66,16 @@ class CompiledComponent:
                              f"{sizes['p']}, {sizes['u']}, {sizes['y']}")
         return functions
 
+    def _loaded(self) -> StepFunctions:
+        """The StepFunctions compiled and loaded (compiled.loaded; a Recipe from the cache without tracing)."""
+        if self._compiled is None:
+            self._compiled = self._checked(loaded(self._recipe, traced_result=self._functions))
+        return self._compiled
+
     def _defaults(self) -> tuple[np.ndarray, ...]:
-        """configure's (x0, y0, c, h_max, status) at the parameters' start values, by the virtual machine."""
+        """configure's (x0, y0, c, h_max, status) at the parameters' start values."""
         p = [q.start for q in self._ports if q.causality == "parameter"]
-        return tuple(np.array(a).ravel() for a in self.functions.configure(p))
+        return tuple(np.array(a).ravel() for a in self._loaded().configure(p))
 
     @property
     def ports(self) -> tuple[Port, ...]:
@@ -91,14 +97,13 @@ class CompiledComponent:
 
     def configure(self, parameters: Mapping[str, float]) -> None:
         if self._configure is None:
-            compiled = self._checked(loaded(self._recipe, traced_result=self._functions))
-            self._configure, self._step = flat_kernel(compiled.configure), flat_kernel(compiled.step)
-            self._reasons = compiled.reasons
+            self._configure, self._step = flat_kernel(self._loaded().configure), flat_kernel(self._loaded().step)
         p = np.array([parameters[name] for name in self.parameter_names], dtype=float)
         x0, y0, c, h_max, status = (a.copy() for a in self._configure(p))
         if status[0] != 0:
             k = int(status[0]) - 1
-            rule = self._reasons[k] if k < len(self._reasons) else "unusable"
+            reasons = self._loaded().reasons
+            rule = reasons[k] if k < len(reasons) else "unusable"
             raise ParameterValueError(self.owner, self.parameter_names[k], float(p[k]), rule)
         self.x, self.y, self.c, self.internal_step = x0, y0, c, float(h_max[0])
         self.status = np.zeros(2)

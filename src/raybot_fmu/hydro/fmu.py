@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import components as sig
+from ..compiled import Recipe
 from ..fmi.compiled_component import CompiledComponent
 from ..fmi.ports import parameter_port
 from ..multibody import compile_model, initial_state
@@ -29,7 +30,7 @@ def make_component(vehicle: Path) -> CompiledComponent:
     body = compile_model(spec)
     state = initial_state(body, spec)
     start = np.hstack([state.r, state.q, state.nu])  # (N, 13): the inputs before the first exchange
-    functions = step_functions(spec, spec.solver.time_step, start)
+    functions = Recipe(step_functions, (spec, spec.solver.time_step, start))
     ports = [parameter_port(q) for q in parameters(spec)]
     for i, b in enumerate(body.body_names):
         r, q, v, w = np.split(start[i], [3, 7, 10])

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputValueError, refuse_non_finite
-from ..compiled import Kernel, KeepsCompiled, compiled_kernel, whole_step
+from ..compiled import Kernel, KeepsCompiled, Recipe, flat_kernel, loaded, whole_step
 from ..spatial import array_of, as_array, quat_normalize, sign
 from .added_mass import added_mass_coriolis
 from .buoyancy import SurfaceGeometry, buoyancy_force, compile_surface_geometry, submerged
@@ -275,7 +275,7 @@ def step_functions(spec, time_step: float, start=None):
 
 def _compiled_step(model: HydroModel) -> Kernel:
     """The model's whole step compiled, kept on it (p = its spec's parameter values)."""
-    return model._kept("_compiled_step", lambda: compiled_kernel(step_functions(model.spec, math.inf).step))
+    return model._kept("_compiled_step", lambda: flat_kernel(loaded(Recipe(step_functions, (model.spec, math.inf))).step))
 
 
 def _lift_area_index(model: HydroModel) -> np.ndarray:
