@@ -45,7 +45,7 @@ def run_child(mode: str, cfg: dict, work: Path, libcosim: bool = False) -> dict:
     if libcosim:  # a C host loading pythonfmu FMUs needs libpython's symbols global (docs/fmi.md)
         env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
     done = subprocess.run([sys.executable, str(HERE / "fmu_isolated.py"), mode, str(cfg_path)], env=env,
-                          capture_output=True, text=True, timeout=1800)  # the pythonfmu FMUs trace their step at
-    # each instantiation (~20 s for raybot_full's dynamics): the contract run instantiates every FMU of 7 vehicles
+                          capture_output=True, text=True, timeout=600)  # the FMUs load their compiled steps
+    # from the cache without tracing (compiled.Recipe); a cold cache compiles them here (raybot_full's dynamics ~1 min)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout)

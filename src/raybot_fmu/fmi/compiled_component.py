@@ -72,6 +72,11 @@ class CompiledComponent:
             self._compiled = self._checked(loaded(self._recipe, traced_result=self._functions))
         return self._compiled
 
+    @property
+    def feedthrough(self) -> bool:
+        """StepFunctions.feedthrough (from the cache without tracing when it has the Recipe)."""
+        return (self._functions or self._loaded()).feedthrough
+
     def _defaults(self) -> tuple[np.ndarray, ...]:
         """configure's (x0, y0, c, h_max, status) at the parameters' start values."""
         p = [q.start for q in self._ports if q.causality == "parameter"]

@@ -24,7 +24,7 @@ def dependencies(ports: Sequence[Port], functions: StepFunctions) -> dict[int, l
     inputs = [vr for vr, p in enumerate(ports) if p.causality == "input"]
     outputs = [vr for vr, p in enumerate(ports) if p.causality == "output"]
     if not functions.feedthrough:
-        return {vr: [] for vr in outputs}
+        return no_feedthrough(ports)
     step = functions.step
     symbol = casadi.SX if step.is_a("SXFunction") else casadi.MX
     x, u, c = (symbol.sym(n, step.size_in(i)) for i, n in enumerate("xuc"))
@@ -33,7 +33,17 @@ def dependencies(ports: Sequence[Port], functions: StepFunctions) -> dict[int, l
     return {vr: [inputs[j] for j in np.flatnonzero(sparsity[i])] for i, vr in enumerate(outputs)}
 
 
+def no_feedthrough(ports: Sequence[Port]) -> dict[int, list[int]]:
+    """Every output depends on no input directly (its outputs are its state)."""
+    return {vr: [] for vr, p in enumerate(ports) if p.causality == "output"}
+
+
 def component_dependencies(component) -> dict[int, list[int]] | None:
-    """`dependencies` of a component with step Functions (its `functions`), else None."""
-    functions = getattr(component, "functions", None)
+    """`dependencies` of a component with step Functions (its `functions`), else None; one that says it has no
+    feedthrough (`feedthrough` False, known without tracing: the dynamics) declares none."""
+    if not hasattr(type(component), "functions"):
+        return None
+    if not getattr(component, "feedthrough", True):
+        return no_feedthrough(component.ports)
+    functions = component.functions
     return dependencies(component.ports, functions) if isinstance(functions, StepFunctions) else None
