@@ -158,3 +158,17 @@ def test_the_dynamics_component_configures_from_the_cache_without_tracing(tmp_pa
     assert np.array_equal(second.step(0.0, 1e-3, u), first.step(0.0, 1e-3, u))
     with pytest.raises(RaybotError, match="mass"):  # a refusal names its rule from the record
         second.configure({**start, f"{MODEL.body_names[0]}.mass": -1.0})
+
+
+def test_one_vehicle_file_read_from_two_folders_has_one_key_and_one_step_name(tmp_path):
+    # a pythonfmu FMU reads its vehicle file from wherever the host unpacked it: that path is not content
+    text = (Path(raybot_fmu.__file__).parent / "vehicle" / "examples" / "pendulum.toml").read_text()
+    specs = []
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "pendulum.toml").write_text(text)
+        specs.append(load_vehicle(tmp_path / folder / "pendulum.toml"))
+    models = [compile_model(s) for s in specs]
+    assert specs[0].source != specs[1].source and models[0].source != models[1].source  # kept for messages
+    assert key(step_function, models[0]) == key(step_function, models[1])
+    assert step_function(models[0]).name() == step_function(models[1]).name()  # the same C, one library

@@ -119,7 +119,9 @@ class Kernel:
 
 
 def digest(x, h) -> None:
-    """Feed the content of x (arrays, dataclasses, dicts, sequences, scalars) to the hash h."""
+    """Feed the content of x (arrays, dataclasses, dicts, sequences, scalars) to the hash h. A dataclass field
+    marked `metadata={"origin": True}` (where the data came from, such as a vehicle file's path, named only in
+    error messages) is left out: equal data read from two places has one digest."""
     if isinstance(x, np.ndarray) and x.dtype == object:  # by element (the bytes would be addresses)
         h.update(f"{x.dtype}{x.shape}".encode())
         for e in x.ravel():
@@ -129,6 +131,8 @@ def digest(x, h) -> None:
         h.update(np.ascontiguousarray(x).tobytes())
     elif dataclasses.is_dataclass(x):
         for f in dataclasses.fields(x):
+            if f.metadata.get("origin"):
+                continue
             h.update(f.name.encode())
             digest(getattr(x, f.name), h)
     elif isinstance(x, dict):

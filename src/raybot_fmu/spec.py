@@ -149,7 +149,8 @@ class SolverSpec:
 
 @dataclass(frozen=True)
 class VehicleSpec:
-    """A whole vehicle. `source` names the file it came from (or "<python>")."""
+    """A whole vehicle. `source` names the file it came from (or "<python>"): where it came from, for messages,
+    not what it is (an "origin" field, left out of its content digest, compiled.digest)."""
 
     name: str
     bodies: tuple[BodySpec, ...]
@@ -162,7 +163,7 @@ class VehicleSpec:
     environment: Any = None  # fluid: density, current (raybot_fmu.hydro)
     actuator: Any = None  # tendon-servo actuator (raybot_fmu.actuator)
     controller: Any = None  # tailbeat controller (raybot_fmu.controller)
-    source: str = "<python>"
+    source: str = field(default="<python>", metadata={"origin": True})
 
     def body_index(self, name: str) -> int:
         for i, b in enumerate(self.bodies):

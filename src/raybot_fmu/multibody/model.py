@@ -49,7 +49,7 @@ class MultibodyModel(KeepsCompiled):
     velocity_tolerance: float
     max_iterations: int
     time_step: float
-    source: str
+    source: str = field(metadata={"origin": True})  # the vehicle file, for messages (not content: compiled.digest)
     to_cg: np.ndarray  # (N, 6, 6) (p, h_G) = to_cg mu: body momentum about O -> about the CG (rigid_body.cg_shift)
     B: np.ndarray  # (N, 6, 6) nu = B (p, h_G) = M^-1 mu from the momentum about the CG
     limited: np.ndarray  # (n_coords,) bool: the coordinate has a finite lower or upper limit
