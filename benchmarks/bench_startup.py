@@ -1,7 +1,8 @@
 """Start-up of a fresh process: import raybot_fmu, make each component of a vehicle and configure it (what a
 pythonfmu FMU does when it is instantiated, and the monolithic run before its first step).
 
-Two cases, each in fresh child processes (best of --repeat):
+Two cases, each in fresh child processes (best of --repeat; the child's wall and CPU time, the latter less
+moved by other jobs on the machine):
 - traced: the trace cache (compiled.Recipe records, `traced/`) is empty, so every step is traced before its
   C is looked up in `compiled/` (the libraries are there: no compilation) — what every process did before
   the trace cache;
@@ -33,7 +34,7 @@ for c in components_for(spec):
     component = getattr(importlib.import_module(module), name)(path)
     component.configure({p.name: p.start for p in component.ports if p.causality == "parameter"})
     times[c.name] = time.perf_counter() - start
-times["total"] = time.perf_counter() - t0
+times["total"], times["cpu"] = time.perf_counter() - t0, time.process_time()
 print(json.dumps(times))
 """
 
@@ -66,8 +67,8 @@ def main() -> int:
                 if case not in best or times["total"] < best[case]["total"]:
                     best[case] = times
         for case, times in best.items():
-            parts = ", ".join(f"{k} {v:.2f}" for k, v in times.items() if k != "total")
-            print(f"{vehicle}, {case}: {times['total']:.2f} s ({parts} s)")
+            parts = ", ".join(f"{k} {v:.2f}" for k, v in times.items() if k not in ("total", "cpu"))
+            print(f"{vehicle}, {case}: {times['total']:.2f} s wall, {times['cpu']:.2f} s CPU ({parts} s wall)")
     return 0
 
 
