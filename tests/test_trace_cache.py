@@ -6,6 +6,7 @@ library of another trace is ever loaded; what has no content digest is refused, 
 from __future__ import annotations
 
 import shutil
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -107,12 +108,11 @@ def test_the_key_changes_with_each_kind_of_input_of_the_trace(monkeypatch):
     keys = {why: key(step_function, model) for why, model in changed.items()}
     keys["the traced function"] = key(counted_step_function)
     keys["another argument"] = key(step_function, MODEL, 1)
-    for name, value in (("source_digest", lambda: "edited"),):
-        monkeypatch.setattr(compiled, name, value)
-        keys["a source file"] = key()
-        monkeypatch.undo()
-    for module in (casadi, np):
-        monkeypatch.setattr(module, "__version__", module.__version__ + ".1")
+    monkeypatch.setattr(compiled, "source_digest", lambda: "edited")  # what any edited source file gives (below)
+    keys["a source file"] = key()
+    monkeypatch.undo()
+    for module, name in ((casadi, "__version__"), (np, "__version__"), (sys, "version")):
+        monkeypatch.setattr(module, name, getattr(module, name) + ".1")
         keys[f"{module.__name__}'s version"] = key()
         monkeypatch.undo()
     assert key() == base
