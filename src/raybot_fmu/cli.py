@@ -28,9 +28,11 @@ def _run(args) -> int:
     if args.stop_time < every * dt * (1 - 1e-9):
         raise RaybotError(f"--stop-time {args.stop_time:g} s is shorter than one output interval of {every * dt:g} s: "
                           "it would record a single sample")
-    t0 = time.perf_counter()
-    out = simulate_system(model, args.stop_time, dt, record_every=every)
-    wall = time.perf_counter() - t0
+    from .viewer.live import live_stream
+    with live_stream(args, spec) as stream:
+        t0 = time.perf_counter()
+        out = simulate_system(model, args.stop_time, dt, record_every=every, observe=stream and stream.poses)
+        wall = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / f"{spec.name}.csv"
     columns, names = [out["time"]], ["time"]
@@ -203,11 +205,14 @@ def _simulate(args) -> int:
     from .fmi.master import main_simulate
 
     order = args.order.split(",") if args.order else None
+    from .viewer.live import live_stream, vehicle_of
     if not args.ssp.endswith(".ssp"):
         print(f"{args.ssp}: the {args.build} build")
-    main_simulate(_system_ssp(args.ssp, args.build), args.stop_time, args.step_size, args.out, order=order,
-                  jacobi=args.jacobi, parameters=args.parameters, output_interval=args.output_interval,
-                  progress=False if args.no_progress else None)
+    ssp = _system_ssp(args.ssp, args.build)
+    with live_stream(args, vehicle_of(args.ssp) if args.live else None) as stream:
+        main_simulate(ssp, args.stop_time, args.step_size, args.out, order=order, jacobi=args.jacobi,
+                      parameters=args.parameters, output_interval=args.output_interval,
+                      progress=False if args.no_progress else None, observe=stream and stream.outputs)
     return 0
 
 
@@ -246,9 +251,10 @@ def _swim(args) -> int:
     if args.step_size is not None and args.stop_time / 2 < 10 * args.step_size:
         raise RaybotError(f"--stop-time {args.stop_time:g} s: its last half, where the swim is measured, holds fewer "
                           f"than 10 communication steps of {args.step_size:g} s")
-    with np.errstate(invalid="ignore", divide="ignore"):  # a too short run: refused below, in one line
+    from .viewer.live import live_stream
+    with np.errstate(invalid="ignore", divide="ignore"), live_stream(args, load_vehicle(args.vehicle)) as stream:
         s = swim(args.vehicle, args.stop_time, args.step_size, args.out, progress=None if args.progress else False,
-                 build=args.build)
+                 build=args.build, observe=stream and stream.outputs)
     if not math.isfinite(s["cruise_speed_m_s"]):
         raise RaybotError(f"--stop-time {args.stop_time:g} s is too short to measure a swim (no mean speed over "
                           "its last half)")
@@ -511,6 +517,14 @@ def build_parser() -> argparse.ArgumentParser:
     docs.add_argument("what", choices=("ports", "ssp"))
     docs.add_argument("--out", type=Path, default=None, help="ports: file (default stdout); ssp: folder (default ssp)")
     docs.set_defaults(handler=_docs)
+
+    from .viewer import live, movie, replay
+    for command in (run, simulate, swim):
+        live.add_arguments(command)
+    for name, module, text in (("view", replay, "replay a results CSV in 3D in the browser (viser)"),
+                               ("movie", movie, "render a results CSV to DIR/<name>.mp4 (or .gif, .png), headless")):
+        module.add_arguments(sub.add_parser(name, help=text))
+        sub.choices[name].set_defaults(handler=module.run)
     return parser
 
 

@@ -131,12 +131,13 @@ def default_references(model: SystemModel) -> np.ndarray:
 
 def simulate_system(model: SystemModel, t_end: float, dt: float | None = None, references=None,
                     record_every: int = 1, state: SystemState | None = None,
-                    joint_commands=None) -> dict[str, np.ndarray]:
+                    joint_commands=None, observe=None) -> dict[str, np.ndarray]:
     """Run the monolithic system; `references` is an array or a function of t; `joint_commands` (a function
     of t, optional) overrides the depth-loop joints' commands (system_step). Returns sampled signals:
     time, r (k, N, 3), q (k, N, 4), nu (k, N, 6), eta, eta_dot (k, n_coords), efforts, servo_angle, and the joint
     solver's report over every step: unconverged_steps (how many stopped at the iteration limit),
-    worst_residual (the largest position residual [m or rad]) and its time worst_time."""
+    worst_residual (the largest position residual [m or rad]) and its time worst_time. `observe(t, r, q)`, if
+    given, is called after every step (the live viewer)."""
     dt = model.body.time_step if dt is None else dt
     state = initial_system_state(model) if state is None else state
     refs = default_references(model) if references is None else references
@@ -158,6 +159,8 @@ def simulate_system(model: SystemModel, t_end: float, dt: float | None = None, r
             worst, worst_time = state.body.position_residual, state.t
         if (k + 1) % record_every == 0:
             record(state)
+        if observe is not None:
+            observe(state.t, state.body.r, state.body.q)
     result = {k: np.array(v) for k, v in out.items()}
     result.update(unconverged_steps=unconverged, worst_residual=worst, worst_time=worst_time)
     return result

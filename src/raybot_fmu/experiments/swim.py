@@ -28,14 +28,14 @@ def trajectory(result, model) -> dict:
 
 
 def swim(vehicle: str, stop_time: float, step_size: float | None, out_dir: Path, progress=None,
-         build: str | None = None) -> dict:
+         build: str | None = None, observe=None) -> dict:
     """Co-simulate the vehicle's SSP (FMUs of the `build`, default fmi.build.default_build()); write swim.csv and
-    swim.png into out_dir; return the summary."""
+    swim.png into out_dir; return the summary. `observe` is fmi.master.simulate's (the live viewer)."""
     from ..plots import plot_run
 
     path, spec = vehicle_file(vehicle)
     ssp = ensure_system(path, components_for(spec), build=build)
-    result = simulate(ssp, stop_time, step_size, output_interval=0.01, progress=progress)
+    result = simulate(ssp, stop_time, step_size, output_interval=0.01, progress=progress, observe=observe)
     out_dir.mkdir(parents=True, exist_ok=True)
     result.write_csv(out_dir / "swim.csv")
     model = compile_system(spec)

@@ -237,7 +237,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
              order: Sequence[str] | None = None, jacobi: bool = False, parameters: Path | None = None,
              output_interval: float | None = None, start_time: float | None = None,
              progress: bool | None = None, replace: Mapping[str, Path] | None = None,
-             inputs: Callable[[float], Mapping[str, float]] | None = None, csv: Path | None = None) -> Result:
+             inputs: Callable[[float], Mapping[str, float]] | None = None, csv: Path | None = None,
+             observe: Callable[[Sequence[str], float, np.ndarray], None] | None = None) -> Result:
     """Run the .ssp; returns the outputs of every component at each output interval.
 
     stop_time/step_size/start_time default to the SSD's DefaultExperiment; `order` is the
@@ -249,6 +250,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
     the new FMU brings its own defaults; `parameters` still apply). `inputs(t)` returns values of
     unconnected inputs, {'component.variable': value}, set before each step (and the initial exchange).
     `csv` streams the rows to that file instead of keeping them (Result.values then has no rows).
+    `observe(names, t, y)` is called with all outputs y (names as in the Result) at the start and after every step
+    (the live viewer).
     """
     ssp = Path(ssp)
     system = read_ssp(ssp)
@@ -291,8 +294,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
                 units[name] = _load(work, index, name, fmu_file, ssp, str(replace.get(name, source)))
                 _stop_if_signalled(caught)
         y = np.zeros(_wire(ssp, system, units))
-        rows_out = stack.enter_context(_CsvRows(Path(csv), [f"{u.name}.{n}" for u in units.values()
-                                                             for n in u.out_names])) if csv is not None else None
+        out_names = [f"{u.name}.{n}" for u in units.values() for n in u.out_names]
+        rows_out = stack.enter_context(_CsvRows(Path(csv), out_names)) if csv is not None else None
 
         def call(unit: _Unit, what: str, f, *args):
             try:
@@ -354,6 +357,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
                 rows.append(y.copy())
 
         record(t0)
+        if observe is not None:
+            observe(out_names, t0, y)
         sequence = [units[n] for n in order]
         show = sys.stderr.isatty() if progress is None else progress
         start, shown = clock.perf_counter(), 0.0
@@ -377,6 +382,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
                 raise CosimError(bad.name, t + dt, "fmi2GetReal", "non-finite outputs", log.lines.get(bad.name, []))
             if (k + 1) % every == 0 or k + 1 == n_steps:
                 record(t + dt)
+            if observe is not None:
+                observe(out_names, t + dt, y)
             elapsed = clock.perf_counter() - start
             if show is not False and elapsed > 2.0 and elapsed - shown > 0.25:
                 shown = elapsed
@@ -388,8 +395,7 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
         t = t_end
         for u in units.values():
             call(u, "fmi2Terminate", u.fmu.terminate)
-    names_out = [f"{u.name}.{n}" for u in units.values() for n in u.out_names]
-    return Result(names_out, np.array(times), np.array(rows).reshape(len(rows), len(names_out)), wall,
+    return Result(out_names, np.array(times), np.array(rows).reshape(len(rows), len(out_names)), wall,
                   {"steps": n_steps, "step_size": h, "order": order, "jacobi": jacobi},
                   None if csv is None else Path(csv))
 
@@ -402,10 +408,10 @@ def _free(units: dict[str, _Unit]) -> None:
 
 def main_simulate(ssp: Path, stop_time: float | None, step_size: float | None, out: Path, *,
                   order: Sequence[str] | None = None, jacobi: bool = False, parameters: Path | None = None,
-                  output_interval: float | None = None, progress: bool | None = None) -> Result:
+                  output_interval: float | None = None, progress: bool | None = None, observe=None) -> Result:
     """`raybot-fmu simulate SSP --stop-time T --step-size H --out results.csv`: run, stream the CSV, print RTF."""
     result = simulate(ssp, stop_time, step_size, order=order, jacobi=jacobi, parameters=parameters,
-                      output_interval=output_interval, progress=progress, csv=Path(out))
+                      output_interval=output_interval, progress=progress, csv=Path(out), observe=observe)
     print(f"{result.info['steps']} steps of {result.info['step_size']:g} s in {result.wall_time:.3f} s wall: "
           f"real-time factor {result.real_time_factor:.3g}; wrote {out}")
     return result

@@ -1,0 +1,77 @@
+"""A headless Chromium as the viser client: it renders the scene (WebGL on SwiftShader) for screenshots and movies.
+
+The camera is set from Python: `look(client, position, target, fov)` puts it at `position` (inertial, m) looking at
+`target`, Z up, vertical field of view `fov` [rad]; `render` returns the client's (H, W, 3) RGB frame.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+
+from ..errors import RaybotError
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome")
+WINDOW = (1280, 960)  # the browser's window: every render must fit in it
+CONNECT_TIMEOUT = 90.0  # s for the browser to start and open the scene (first start compiles its shaders)
+
+
+def find_chromium() -> str | None:
+    """The path of a Chromium-family browser on the PATH, else None."""
+    return next((path for path in map(shutil.which, BROWSERS) if path), None)
+
+
+@contextlib.contextmanager
+def headless_client(server):
+    """A headless Chromium connected to the viser `server`; yields its ClientHandle, ends the browser after."""
+    browser = find_chromium()
+    if browser is None:
+        raise RaybotError(f"no Chromium browser on the PATH (looked for {', '.join(BROWSERS)}): headless rendering "
+                          "needs one (Debian: apt-get install chromium)")
+    before = set(server.get_clients())
+    with tempfile.TemporaryDirectory(prefix="raybot_chromium_") as profile:
+        process = subprocess.Popen(
+            [browser, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+             "--disable-gpu-sandbox", "--no-first-run", "--mute-audio", f"--user-data-dir={profile}",
+             f"--window-size={WINDOW[0]},{WINDOW[1]}", f"http://127.0.0.1:{server.get_port()}"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + CONNECT_TIMEOUT
+            while not set(server.get_clients()) - before:
+                if process.poll() is not None or time.monotonic() > deadline:
+                    raise RaybotError(f"{browser} did not open the viewer at port {server.get_port()} "
+                                      f"within {CONNECT_TIMEOUT:g} s (exit status {process.poll()})")
+                time.sleep(0.05)
+            client_id = min(set(server.get_clients()) - before)
+            yield server.get_clients()[client_id]
+        finally:
+            process.terminate()
+            try:
+                process.wait(10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def look(client, position, target, fov: float) -> None:
+    """Camera at `position` looking at `target` (inertial, m), Z up, vertical field of view `fov` [rad]."""
+    with client.atomic():
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        client.camera.fov = float(fov)
+        client.camera.position = tuple(float(x) for x in position)
+        client.camera.look_at = tuple(float(x) for x in target)
+
+
+def render(client, width: int, height: int) -> np.ndarray:
+    """The client's frame, (height, width, 3) uint8 RGB (PNG transport: lossless)."""
+    if width > WINDOW[0] or height > WINDOW[1]:
+        raise RaybotError(f"a frame of {width} x {height} pixels is larger than the browser's window "
+                          f"{WINDOW[0]} x {WINDOW[1]}")
+    image = client.get_render(height, width, transport_format="png", timeout=120.0)
+    rgb, alpha = image[..., :3].astype(float), image[..., 3:4].astype(float) / 255.0  # transparent background
+    return (rgb * alpha + 255.0 * (1.0 - alpha)).round().astype(np.uint8)

@@ -1,0 +1,158 @@
+"""`raybot-fmu view RESULTS`: a recorded run in 3D in the browser (viser), with a time slider, play/pause, speed,
+body frames and force arrows on demand, and a plot of a chosen signal linked to the same time cursor."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RaybotError
+from .recording import Recording, read_recording
+from .scene import VehicleScene
+
+FRAME_RATE = 30.0  # Hz of the playback loop
+
+
+def import_viser():
+    """viser, or a one-line RaybotError telling how to install the optional extra."""
+    try:
+        import viser
+    except ImportError:
+        raise RaybotError("the 3D viewer needs the optional extra 'view': pip install 'raybot_fmu[view]'") from None
+    return viser
+
+
+def recording_vehicle(recording: Recording, vehicle: str | None):
+    """The vehicle spec of a recording: the given name/.toml, else the shipped vehicle owning its bodies (of several,
+    the one named in the results' path, else the first by name: they differ in their parameters, not in shapes)."""
+    from ..vehicle import load_vehicle, vehicle_names
+
+    if vehicle is not None:
+        return load_vehicle(vehicle)
+    owners = [s for s in map(load_vehicle, vehicle_names()) if set(recording.bodies) <= {b.name for b in s.bodies}]
+    if not owners:
+        raise RaybotError(f"{recording.source}: no shipped vehicle has the bodies {', '.join(recording.bodies)}: "
+                          "name its vehicle file with --vehicle")
+    named = [s for s in owners if s.name in Path(recording.source).as_posix()]
+    return (named or owners)[0]
+
+
+def start_server(port: int, host: str = "127.0.0.1"):
+    """A viser server on exactly `port` (0: any free port); a one-line RaybotError if the port is taken (viser
+    itself would move to the next port). viser's banner and its log of refused handshakes are kept off the output."""
+    import contextlib
+    import io
+    import logging
+    import socket
+
+    viser = import_viser()
+    if port:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            try:
+                probe.bind((host, port))
+            except OSError as exc:
+                raise RaybotError(f"--port {port}: cannot serve the viewer there ({exc.strerror})") from None
+    logging.getLogger("websockets.server").setLevel(logging.CRITICAL)
+    with contextlib.redirect_stdout(io.StringIO()):
+        return viser.ViserServer(host=host, port=port, verbose=False)
+
+
+def stop_server(server) -> None:
+    """Stop a server of start_server (without viser's 'Server stopped' line)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
+def scene_for(server, recording: Recording, spec, *, flat: bool = False) -> VehicleScene:
+    """The vehicle's scene for `recording`, spanning its trajectory, at its first sample."""
+    root = recording.bodies.index(spec.root) if spec.root in recording.bodies else 0
+    extent = (recording.r.min(axis=(0, 1)), recording.r.max(axis=(0, 1)))
+    scene = VehicleScene(server, spec, recording.bodies, trail=None if flat else recording.r[:, root], extent=extent,
+                         flat=flat, forces=None if recording.forces is None or flat else
+                         float(np.linalg.norm(recording.forces, axis=2).max()) or None)
+    show_sample(scene, recording, 0)
+    return scene
+
+
+def show_sample(scene: VehicleScene, recording: Recording, k: int) -> None:
+    scene.show(recording.r[k], recording.q[k], None if recording.forces is None else recording.forces[k])
+
+
+class Replay:
+    """The interactive replay: scene plus GUI (time slider, play, speed, frames, forces, a signal plot)."""
+
+    def __init__(self, server, recording: Recording, spec):
+        self.server, self.recording = server, recording
+        self.scene = scene_for(server, recording, spec)
+        gui, t = server.gui, recording.time
+        step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        self.slider = gui.add_slider("time [s]", min=float(t[0]), max=float(t[-1]), step=step, initial_value=float(t[0]))
+        self.playing = gui.add_checkbox("play", initial_value=True)
+        self.speed = gui.add_number("speed", initial_value=1.0, min=0.01, max=100.0, step=0.1)
+        frames = gui.add_checkbox("body frames", initial_value=False)
+        frames.on_update(lambda _: self.scene.show_frames(frames.value))
+        if self.scene.arrows is not None:
+            forces = gui.add_checkbox("fluid forces", initial_value=True)
+            forces.on_update(lambda _: setattr(self.scene.arrows, "visible", forces.value))
+        names = [n for n in recording.signals if n != "time"]
+        self.signal = gui.add_dropdown("plot", options=names, initial_value=names[0])
+        self.plot = gui.add_uplot(self._plot_data(), ({"label": "time [s]"}, {"label": "value", "stroke": "blue"},
+                                                      {"label": "now", "stroke": "red", "points": {"show": True}}),
+                                  aspect=1.5)
+        self.signal.on_update(lambda _: self._replot())
+        self.slider.on_update(lambda _: self._moved())
+
+    def _plot_data(self):
+        t, y = self.recording.time, self.recording.signals[self.signal.value]
+        now = np.full_like(y, np.nan)
+        now[self.recording.index_at(self.slider.value)] = y[self.recording.index_at(self.slider.value)]
+        return (t, y, now)
+
+    def _replot(self):
+        self.plot.data = self._plot_data()
+
+    def _moved(self):
+        show_sample(self.scene, self.recording, self.recording.index_at(self.slider.value))
+        self._replot()
+
+    def play(self) -> None:
+        """Advance the slider while 'play' is on (wrapping at the end), until interrupted."""
+        t0, t1 = float(self.recording.time[0]), float(self.recording.time[-1])
+        last = time.perf_counter()
+        while True:
+            time.sleep(1.0 / FRAME_RATE)
+            now = time.perf_counter()
+            if self.playing.value:
+                t = self.slider.value + (now - last) * self.speed.value
+                self.slider.value = t0 if t > t1 else t
+            last = now
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("results", type=Path, help="a results CSV of run, swim or simulate (or fmpy's simulate_ssp)")
+    parser.add_argument("--vehicle", default=None,
+                        help="the vehicle (name or .toml) whose shapes are drawn (default: the shipped vehicle "
+                             "owning the CSV's bodies)")
+    parser.add_argument("--port", type=int, default=8080, help="port of the viewer's web page (default 8080)")
+
+
+def run(args) -> int:
+    recording = read_recording(args.results)
+    spec = recording_vehicle(recording, args.vehicle)
+    server = start_server(args.port)
+    replay = Replay(server, recording, spec)
+    print(f"{recording.source}: {len(recording.bodies)} bodies of {spec.name}, {recording.time[-1]:g} s; "
+          f"open http://localhost:{server.get_port()} (Ctrl-C ends)")
+    try:
+        replay.play()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop_server(server)
+    return 0

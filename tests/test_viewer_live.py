@@ -1,0 +1,101 @@
+"""--live: a running simulation streams to the viewer; a viewer closed mid-run leaves the run going, one opened late
+gets the scene and the latest pose; the commands' bad options end in one line, exit status 2."""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+
+import numpy as np
+import pytest
+
+pytest.importorskip("viser", reason="the viewer's optional extra 'view' is not installed")
+from raybot_fmu.cli import main  # noqa: E402
+from raybot_fmu.system import compile_system, simulate_system  # noqa: E402
+from raybot_fmu.vehicle import load_vehicle  # noqa: E402
+from raybot_fmu.viewer.browser import find_chromium, headless_client, look, render  # noqa: E402
+from raybot_fmu.viewer.live import LiveStream  # noqa: E402
+from viewer_camera import FOV, HEIGHT, WIDTH, camera, drawn_centroid, project  # noqa: E402
+
+# a 1 kg cube swinging on a 1 m hinge from 60 degrees: it moves ~0.9 m in 0.8 s
+SWING = """
+[vehicle]
+name = "swing"
+gravity = 9.81
+[[body]]
+name = "bob"
+mass = 1.0
+inertia = [1e-3, 1e-3, 1e-3]
+position = [0.0, 0.0, -1.0]
+shape = { kind = "box", dimensions = [0.1, 0.1, 0.1] }
+[[joint]]
+name = "pivot"
+kind = "hinge"
+parent = "world"
+child = "bob"
+parent_anchor = [0.0, 0.0, 0.0]
+child_anchor = [0.0, 0.0, 1.0]
+axis = [0.0, 1.0, 0.0]
+initial = 1.0471975511965976
+"""
+TOLERANCE_PX = 1.5  # as in test_viewer_render: a box's centroid at 20 m is its centre's image to < 1 px
+
+
+@pytest.mark.skipif(find_chromium() is None, reason="no Chromium browser installed (apt-get install chromium)")
+def test_live_stream_survives_a_viewer_closing_mid_run_and_shows_the_latest_pose_to_a_late_one(tmp_path):
+    path = tmp_path / "swing.toml"
+    path.write_text(SWING)
+    spec = load_vehicle(str(path))
+    model = compile_system(spec)
+    stream = LiveStream(spec, port=0, flat=True)
+    events = []
+    with contextlib.ExitStack() as early, contextlib.ExitStack() as late:
+        early.enter_context(headless_client(stream.server))
+
+        def observe(t, r, q):
+            stream.poses(t, r, q)
+            if t >= 0.3 and "closed" not in events:  # the first viewer goes away mid-run
+                early.close()
+                events.append("closed")
+            if t >= 0.5 and "joined" not in events:  # a second one opens later, mid-run
+                events.append(late.enter_context(headless_client(stream.server)))
+                events.append("joined")
+
+        out = simulate_system(model, 0.8, 1e-3, observe=observe)
+        assert "closed" in events and "joined" in events
+        assert np.all(np.isfinite(out["r"])) and abs(out["time"][-1] - 0.8) < 1e-9
+        stream.flush()  # the end of the run: its last sample is drawn
+        t_shown, r_shown, q_shown = stream.shown
+        assert abs(t_shown - 0.8) < 1e-9 and np.allclose(r_shown, out["r"][-1])
+        client = events[-2]
+        start = out["r"][0, 0]
+        position, target = camera(r_shown[0])
+        look(client, position, target, FOV)
+        centroid, count = drawn_centroid(render(client, WIDTH, HEIGHT))
+        stream.close()
+    assert np.linalg.norm(r_shown[0] - start) > 0.5  # it did swing
+    assert count > 100
+    assert np.linalg.norm(centroid - project(r_shown[:1], position, target)[0]) < TOLERANCE_PX
+
+
+def test_live_on_a_taken_port_is_one_line_exit_2(tmp_path, capsys):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        status = main(["run", "pendulum", "--stop-time", "0.01", "--live", "--port", str(port),
+                       "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and f"--port {port}" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_view_of_a_missing_file_or_one_without_poses_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "absent.csv")]) == 2
+    assert capsys.readouterr().err.strip() == f"raybot-fmu: error: {tmp_path / 'absent.csv'}: no such results file"
+    no_poses = tmp_path / "no_poses.csv"
+    no_poses.write_text("time,controller.servo_command\n0,0.1\n0.01,0.2\n")
+    assert main(["movie", str(no_poses), "--out", str(tmp_path / "movie")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no body pose columns" in err and str(no_poses) in err, err
+    assert not (tmp_path / "movie").exists()
