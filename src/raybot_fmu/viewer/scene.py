@@ -61,11 +61,12 @@ scaled to it (None: no arrows)."""
             self.frames.append(frame)
             self.axes.append(scene.add_frame(f"/vehicle/{name}/axes", axes_length=0.08, axes_radius=0.003,
                                              visible=False))
+        scene.configure_environment_map(None)  # viser's default one is fetched from a CDN: none offline
         if flat:
             scene.configure_default_lights(enabled=False)
-            scene.configure_environment_map(None)
             scene.add_light_ambient("/light", intensity=1.0)
         else:
+            scene.add_light_ambient("/light", intensity=0.6)
             lo, hi = extent if extent is not None else (np.full(3, -0.5), np.full(3, 0.5))
             size = float(max(hi[0] - lo[0], hi[1] - lo[1])) + 10.0
             centre = 0.5 * (lo + hi)
@@ -73,9 +74,9 @@ scaled to it (None: no arrows)."""
                           position=(centre[0], centre[1], 0.0), cast_shadow=False, receive_shadow=False)
             scene.add_grid("/ground", width=size, height=size, cell_size=0.1, section_size=1.0,
                            position=(centre[0], centre[1], min(float(lo[2]), 0.0) - 0.5))
-            if trail is not None and len(trail) > 1:
-                segments = np.stack([trail[:-1], trail[1:]], axis=1)
-                scene.add_line_segments("/trail", segments, colors=(90, 90, 90), thickness=2.0)
+            if trail is not None:  # points: viser's thick lines never finish rendering in SwiftShader (headless)
+                scene.add_point_cloud("/trail", np.asarray(trail, dtype=np.float32), colors=(90, 90, 90),
+                                      point_size=0.004)
         self.arrows = (scene.add_arrows("/forces", np.zeros((len(self.bodies), 2, 3)), FORCE_COLOUR,
                                         shaft_radius=0.002, head_radius=0.005, head_length=0.012)
                        if forces else None)
