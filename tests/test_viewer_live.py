@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import socket
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,35 +18,13 @@ from raybot_fmu.viewer.browser import find_chromium, headless_client, look, rend
 from raybot_fmu.viewer.live import LiveStream  # noqa: E402
 from viewer_camera import FOV, HEIGHT, WIDTH, camera, drawn_centroid, project  # noqa: E402
 
-# a 1 kg cube swinging on a 1 m hinge from 60 degrees: it moves ~0.9 m in 0.8 s
-SWING = """
-[vehicle]
-name = "swing"
-gravity = 9.81
-[[body]]
-name = "bob"
-mass = 1.0
-inertia = [1e-3, 1e-3, 1e-3]
-position = [0.0, 0.0, -1.0]
-shape = { kind = "box", dimensions = [0.1, 0.1, 0.1] }
-[[joint]]
-name = "pivot"
-kind = "hinge"
-parent = "world"
-child = "bob"
-parent_anchor = [0.0, 0.0, 0.0]
-child_anchor = [0.0, 0.0, 1.0]
-axis = [0.0, 1.0, 0.0]
-initial = 1.0471975511965976
-"""
+SWING = Path(__file__).parent / "data" / "swing.toml"  # a cube on a 1 m hinge from 60 degrees
 TOLERANCE_PX = 1.5  # as in test_viewer_render: a box's centroid at 20 m is its centre's image to < 1 px
 
 
 @pytest.mark.skipif(find_chromium() is None, reason="no Chromium browser installed (apt-get install chromium)")
-def test_live_stream_survives_a_viewer_closing_mid_run_and_shows_the_latest_pose_to_a_late_one(tmp_path):
-    path = tmp_path / "swing.toml"
-    path.write_text(SWING)
-    spec = load_vehicle(str(path))
+def test_live_stream_survives_a_viewer_closing_mid_run_and_shows_the_latest_pose_to_a_late_one():
+    spec = load_vehicle(str(SWING))
     model = compile_system(spec)
     stream = LiveStream(spec, port=0, flat=True)
     events = []

@@ -84,9 +84,25 @@ def test_replayed_raybot_full_shows_each_body_at_its_projected_pose(results, req
         stop_server(server)
     from imageio.v3 import imwrite
     imwrite(tmp_path / f"viewer_flat_{results}.png", full)
+    print(f"{results}: centroid - projected centre [px]:", dict(zip(recording.bodies, np.round(errors, 2))))
     assert max(errors) < TOLERANCE_PX, dict(zip(recording.bodies, np.round(errors, 2)))
     for name, colour in zip(recording.bodies, colours):  # and all 9 are seen together, each in its own colour
         seen = np.all(np.abs(full.astype(float) - colour) < 8, axis=2).sum()
         assert seen > 50, f"{name}: its colour {colour} covers {seen} pixels of the whole vehicle's image"
     if os.environ.get("RAYBOT_VIEWER_IMAGES"):  # regenerates docs/img/viewer_flat_*.png
         shutil.copy(tmp_path / f"viewer_flat_{results}.png", Path(os.environ["RAYBOT_VIEWER_IMAGES"]))
+
+
+@needs_browser
+@pytest.mark.parametrize("fmt", ["mp4", "gif"])
+def test_movie_writes_one_frame_per_step_of_the_run_headless(fmt, run_csv, tmp_path):
+    from imageio.v3 import imread
+    from raybot_fmu.cli import main
+
+    out = tmp_path / "movie"
+    assert main(["movie", str(run_csv), "--out", str(out), "--format", fmt, "--fps", "5", "--width", "320",
+                 "--height", "240"]) == 0
+    frames = imread(out / f"raybot_full.{fmt}", index=None)
+    assert sorted(p.name for p in out.iterdir()) == [f"raybot_full.{fmt}"]
+    assert frames.shape[0] == 6 and frames.shape[1:3] == (240, 320)  # 0, 0.2, .., 1 s
+    assert np.abs(frames[-1].astype(float) - frames[0]).mean() > 1.0  # the ray moved between them
