@@ -45,12 +45,12 @@ def test_visualizer_core_draws_its_input_pose_with_its_shape_parameters():
             image = render(client, WIDTH, HEIGHT).astype(int)
     finally:
         core.stream.close()
-    red = (image[..., 0] - np.maximum(image[..., 1], image[..., 2])) > 60  # the cube: shades of (230, 25, 75)
+    red = (image[..., 0] - np.maximum(image[..., 1], image[..., 2])) > 30  # the cube, lit and shaded faces
     pixels = np.argwhere(red)
     assert len(pixels) > 100
     assert np.linalg.norm(pixels.mean(axis=0)[::-1] - project(r[None], position, target)[0]) < TOLERANCE_PX
-    extent = pixels.max(axis=0) - pixels.min(axis=0)  # 0.3 m x 0.1 m, yawed: its image is longer than wide
-    assert extent.max() > 1.8 * extent.min()
+    spread = np.sqrt(np.linalg.eigvalsh(np.cov(pixels.T)))  # along its principal axes: 0.3 m x 0.1 m, not a cube
+    assert spread[1] > 2.0 * spread[0], spread
 
 
 def test_visualizer_fmu_serves_the_viewer_in_a_cosimulation_and_changes_no_result():

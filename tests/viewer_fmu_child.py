@@ -30,7 +30,7 @@ def main() -> None:
     page = {}
     with tempfile.TemporaryDirectory() as tmp:
         ssv = Path(tmp) / "port.ssv"
-        ssv.write_bytes(ssv_xml("port", [Element("visualizer", "", (Port("port", "parameter", "1", "-", "", port),))]))
+        ssv.write_bytes(ssv_xml("port", [Element("visualizer", "", (Port("port", "parameter", "1", "-", "viewer port", port),))]))
 
         def observe(names, t, y):
             if not page and t > 0:
