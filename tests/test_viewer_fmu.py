@@ -63,3 +63,12 @@ def test_visualizer_fmu_serves_the_viewer_in_a_cosimulation_and_changes_no_resul
     assert report["page"]["status"] == 200 and report["page"]["size"] > 200, report
     assert report["final"]["viewer"] == report["final"]["plain"]
     assert np.linalg.norm(np.subtract(report["final"]["plain"], report["start"])) > 0.1  # it swung
+
+
+def test_build_with_the_visualizer_but_the_native_build_is_one_line_exit_2(tmp_path, capsys):
+    from raybot_fmu.cli import main
+
+    assert main(["build", str(SWING), "--out", str(tmp_path / "fmus"), "--visualizer", "--build", "native"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--visualizer" in err and "pythonfmu" in err, err
+    assert not (tmp_path / "fmus").exists()

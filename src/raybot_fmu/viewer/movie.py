@@ -26,10 +26,9 @@ def camera_for(scene, r: np.ndarray, q: np.ndarray):
     return target + VIEW_DISTANCE * VIEW_DIRECTION / np.linalg.norm(VIEW_DIRECTION), target
 
 
-def frame_indices(time: np.ndarray, fps: float, speed: float) -> np.ndarray:
+def frame_indices(recording, fps: float, speed: float) -> list[int]:
     """The sample shown in each frame: frames every speed/fps s of simulated time from the first sample to the last."""
-    stamps = np.arange(time[0], time[-1] + 1e-9, speed / fps)
-    return np.clip(np.searchsorted(time, stamps + 1e-9, side="right") - 1, 0, len(time) - 1)
+    return [recording.index_at(t) for t in np.arange(recording.time[0], recording.time[-1] + 1e-9, speed / fps)]
 
 
 def write_movie(results: Path, out_dir: Path, fmt: str = "mp4", *, vehicle: str | None = None, fps: float = 25.0,
@@ -44,7 +43,7 @@ def write_movie(results: Path, out_dir: Path, fmt: str = "mp4", *, vehicle: str 
         raise RaybotError(f"--out {out_dir}: exists and is not a folder")
     recording = read_recording(results)
     spec = recording_vehicle(recording, vehicle)
-    frames = frame_indices(recording.time, fps, speed) if fmt != "png" else np.array([len(recording.time) - 1])
+    frames = frame_indices(recording, fps, speed) if fmt != "png" else [len(recording.time) - 1]
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{Path(results).stem}.{fmt}"
     server = start_server(0)

@@ -41,8 +41,8 @@ class Recording:
     signals: dict[str, np.ndarray] = field(default_factory=dict)
 
     def index_at(self, t: float) -> int:
-        """The last sample at or before time t (the first one before the start)."""
-        return int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0, len(self.time) - 1))
+        """The last sample at or before time t, to 1 ns (the first one before the start)."""
+        return int(np.clip(np.searchsorted(self.time, t + 1e-9, side="right") - 1, 0, len(self.time) - 1))
 
 
 def _header(path: Path) -> list[str]:
