@@ -48,7 +48,7 @@ def test_visualizer_core_draws_its_input_pose_with_its_shape_parameters():
     red = (image[..., 0] - np.maximum(image[..., 1], image[..., 2])) > 30  # the cube, lit and shaded faces
     pixels = np.argwhere(red)
     assert len(pixels) > 100
-    assert np.linalg.norm(pixels.mean(axis=0)[::-1] - project(r[None], position, target)[0]) < TOLERANCE_PX
+    assert np.linalg.norm(pixels.mean(axis=0)[::-1] + 0.5 - project(r[None], position, target)[0]) < TOLERANCE_PX
     spread = np.sqrt(np.linalg.eigvalsh(np.cov(pixels.T)))  # along its principal axes: 0.3 m x 0.1 m, not a cube
     assert spread[1] > 2.0 * spread[0], spread
 

@@ -27,6 +27,7 @@ def project(points: np.ndarray, position: np.ndarray, target: np.ndarray) -> np.
 
 
 def drawn_centroid(image: np.ndarray) -> tuple[np.ndarray, int]:
-    """(u, v) centroid of the pixels that are not the white background, and their count."""
+    """(u, v) centroid of the pixels that are not the white background (pixel (i, j) covers [j, j + 1) x [i, i + 1):
+    its centre is at + 0.5), and their count."""
     pixels = np.argwhere(np.any(image < 250, axis=2))
-    return (pixels.mean(axis=0)[::-1] if len(pixels) else np.full(2, np.nan)), len(pixels)
+    return (pixels.mean(axis=0)[::-1] + 0.5 if len(pixels) else np.full(2, np.nan)), len(pixels)

@@ -20,7 +20,7 @@ from .recording import pose_columns
 from .replay import start_server, stop_server
 from .scene import VehicleScene
 
-FRAME_RATE = 30.0  # Hz: frames drawn per wall-clock second (the default of --live-rate)
+FRAME_RATE = 15.0  # Hz: frames drawn per wall-clock second (default of --live-rate; 30 cost 12 % of a swim here)
 
 
 class LiveStream:

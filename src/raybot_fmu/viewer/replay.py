@@ -49,6 +49,8 @@ def start_server(port: int, host: str = "127.0.0.1"):
     import socket
 
     viser = import_viser()
+    if not 0 <= port <= 65535:
+        raise RaybotError(f"--port {port}: not a TCP port (0 to 65535; 0: any free one)")
     if port:
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
             try:

@@ -18,7 +18,6 @@ from .shapes import shape_mesh
 # one colour per body, far apart in RGB (the screenshot test classifies pixels by the nearest of these)
 BODY_COLOURS = ((230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48), (145, 30, 180),
                 (70, 240, 240), (240, 50, 230), (128, 128, 0), (0, 0, 128), (170, 110, 40), (128, 0, 0))
-BACKGROUND = (255, 255, 255)
 SURFACE_COLOUR = (120, 170, 230)
 FORCE_COLOUR = (220, 30, 30)
 FORCE_LENGTH = 0.3  # m: the arrow of the largest force of a run
@@ -38,8 +37,8 @@ def body_colour(k: int) -> tuple[int, int, int]:
 class VehicleScene:
     """The vehicle drawn in the scene of a viser server for the bodies `bodies` (names of `spec`'s bodies, in
     the order of the pose arrays given to `show`); `trail` (n, 3) a path drawn once, `extent` ((lo, hi) corners)
-    the region the surface and grid cover; `forces` the largest fluid force [N] of the run, to draw force arrows
-scaled to it (None: no arrows)."""
+        the region the surface and grid cover; `forces` the largest fluid force [N] of the run, to draw force arrows
+    scaled to it (None: no arrows)."""
 
     def __init__(self, server, spec: VehicleSpec, bodies, *, trail: np.ndarray | None = None,
                  extent: tuple[np.ndarray, np.ndarray] | None = None, flat: bool = False, forces: float | None = None):
