@@ -29,9 +29,11 @@ def _run(args) -> int:
     if args.stop_time < every * dt * (1 - 1e-9):
         raise RaybotError(f"--stop-time {args.stop_time:g} s is shorter than one output interval of {every * dt:g} s: "
                           "it would record a single sample")
-    t0 = time.perf_counter()
-    out = simulate_system(model, args.stop_time, dt, record_every=every)
-    wall = time.perf_counter() - t0
+    from .viewer.live import live_stream
+    with live_stream(args, spec) as stream:
+        t0 = time.perf_counter()
+        out = simulate_system(model, args.stop_time, dt, record_every=every, observe=stream and stream.poses)
+        wall = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / "run.csv"
     columns, names = [out["time"]], ["time"]
@@ -70,20 +72,25 @@ def _build(args) -> int:
     from .fmi.adapter import MAX_SUBSTEPS
 
     path, spec = vehicle_file(args.vehicle)
+    if args.visualizer and args.build != "pythonfmu":
+        raise RaybotError("--visualizer: Visualizer.fmu runs the viewer in the host's Python: it has only the "
+                          "pythonfmu build (add --build pythonfmu)")
     if args.step_size is not None and args.step_size / spec.solver.time_step > MAX_SUBSTEPS:
         raise RaybotError(f"--step-size {args.step_size:g} s is more than {MAX_SUBSTEPS} internal steps of "
                           f"{spec.solver.time_step:g} s: every doStep would be refused")
+    from .viewer.fmu import VISUALIZER
+    components = components_for(spec) + [VISUALIZER] * args.visualizer
     with tempfile.TemporaryDirectory(prefix="raybot_casadi_") as tmp:
         resource = None if args.controller is None else _casadi_resource(path, args.controller, Path(tmp))
         t0 = time.perf_counter()
         try:
-            ssp = build_system(path, args.out, components_for(spec), stop_time=args.stop_time,
+            ssp = build_system(path, args.out, components, stop_time=args.stop_time,
                                step_size=args.step_size, build=args.build, cross=args.cross,
                                container=args.container)
         except OSError as exc:  # an unwritable --out
             print(f"raybot-fmu: error: {exc}", file=sys.stderr)
             return 2
-        names = ", ".join(f"{c.model}.fmu" for c in components_for(spec))
+        names = ", ".join(f"{c.model}.fmu" for c in components)
         binaries = "linux64, win64 and darwin64 binaries" if args.cross else "linux64 binaries"
         print(f"{spec.name}: wrote the {args.build} build's {names} and {ssp.name} to {args.out} in "
               f"{time.perf_counter() - t0:.2f} s" + (f" ({binaries})" if args.build == "native" else ""))
@@ -204,12 +211,15 @@ def _simulate(args) -> int:
     from .fmi.master import main_simulate
 
     order = args.order.split(",") if args.order else None
+    from .viewer.live import live_stream, vehicle_of
     if not args.ssp.endswith(".ssp"):
         print(f"{args.ssp}: the {args.build} build")
+    ssp = _system_ssp(args.ssp, args.build)
     csv = _out_file(args, "simulate.csv")
-    main_simulate(_system_ssp(args.ssp, args.build), args.stop_time, args.step_size, csv, order=order,
-                  jacobi=args.jacobi, parameters=args.parameters, output_interval=args.output_interval,
-                  progress=args.progress)
+    with live_stream(args, vehicle_of(args.ssp) if args.live else None) as stream:
+        main_simulate(ssp, args.stop_time, args.step_size, csv, order=order, jacobi=args.jacobi,
+                      parameters=args.parameters, output_interval=args.output_interval,
+                      progress=args.progress, observe=stream and stream.outputs)
     return 0
 
 
@@ -249,8 +259,10 @@ def _swim(args) -> int:
     if args.step_size is not None and args.stop_time / 2 < 10 * args.step_size:
         raise RaybotError(f"--stop-time {args.stop_time:g} s: its last half, where the swim is measured, holds fewer "
                           f"than 10 communication steps of {args.step_size:g} s")
-    with np.errstate(invalid="ignore", divide="ignore"):  # a too short run: refused below, in one line
-        s = swim(args.vehicle, args.stop_time, args.step_size, args.out, progress=args.progress, build=args.build)
+    from .viewer.live import live_stream
+    with np.errstate(invalid="ignore", divide="ignore"), live_stream(args, load_vehicle(args.vehicle)) as stream:
+        s = swim(args.vehicle, args.stop_time, args.step_size, args.out, progress=args.progress, build=args.build,
+                 observe=stream and stream.outputs)
     if not math.isfinite(s["cruise_speed_m_s"]):
         raise RaybotError(f"--stop-time {args.stop_time:g} s is too short to measure a swim (no mean speed over "
                           "its last half)")
@@ -546,6 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--cross", action="store_true",
                        help="native build: add win64 and darwin64 binaries to every FMU, cross-compiled with "
                             "the zig C compiler of the ziglang package (pip install 'raybot_fmu[cross]')")
+    build.add_argument("--visualizer", action="store_true",
+                       help="add Visualizer.fmu (the 3D viewer, inputs: the body poses) to the .ssp; pythonfmu "
+                            "build only, needs the 'view' extra")
     build.set_defaults(handler=_build)
 
     design = sub.add_parser("design", help="write a CasADi controller design (lqr | mpc) of a vehicle (.casadi)")
@@ -638,6 +653,14 @@ def build_parser() -> argparse.ArgumentParser:
     out(docs, "ports: DIR/fmu-ports.md (default: stdout); ssp: DIR/<vehicle>/ (default ssp)", legacy=".md",
         default=None)
     docs.set_defaults(handler=_docs)
+
+    from .viewer import live, movie, replay
+    for command in (run, simulate, swim):
+        live.add_arguments(command)
+    for name, module, text in (("view", replay, "replay a results CSV in 3D in the browser (viser)"),
+                               ("movie", movie, "render a results CSV to DIR/<name>.mp4 (or .gif, .png), headless")):
+        module.add_arguments(sub.add_parser(name, help=text))
+        sub.choices[name].set_defaults(handler=module.run)
     return parser
 
 
