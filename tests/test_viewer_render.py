@@ -38,7 +38,7 @@ def _results(tmp_path_factory, command: list[str], name: str) -> Path:
 @pytest.fixture(scope="session")
 def run_csv(tmp_path_factory) -> Path:
     """1 s of raybot_full, monolithic: columns <body>.x .. <body>.qz."""
-    return _results(tmp_path_factory, ["run", "raybot_full", "--stop-time", "1"], "raybot_full.csv")
+    return _results(tmp_path_factory, ["run", "raybot_full", "--stop-time", "1"], "run.csv")
 
 
 @pytest.fixture(scope="session")

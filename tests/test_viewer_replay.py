@@ -19,7 +19,7 @@ SWING = Path(__file__).parent / "data" / "swing.toml"  # one body, "bob", on a h
 def run_csv(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("swing")
     assert main(["run", str(SWING), "--stop-time", "0.5", "--out", str(out)]) == 0
-    return out / "swing.csv"
+    return out / "run.csv"
 
 
 def _renamed(run_csv: Path, path: Path, naming: str) -> Path:
