@@ -3,6 +3,7 @@
 spellings (`--vehicle`, `--duration`, `--out FILE`, cil's CONTROLLER --vehicle V) still work with one note each.
 Parsing only, except the `run` and `design` tests, which run the command."""
 
+import re
 import shlex
 import sys
 from importlib.metadata import version
@@ -102,6 +103,19 @@ def test_top_level_help_is_a_guide_whose_examples_parse(capsys):
     for argv in commands:
         cli.build_parser().parse_args(argv)  # a bad example would exit 2
     assert "raybot_full" in text and "--out DIR" in text
+
+
+def test_every_raybot_fmu_command_of_the_readme_parses():
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```bash\n(.*?)```", text, re.S)
+    commands = [shlex.split(line.split("  #")[0])[1:] for block in blocks for line in block.splitlines()
+                if line.startswith("raybot-fmu ")]
+    assert len(commands) >= 8 and {c[0] for c in commands} >= {"sweep", "glide", "build", "simulate", "cil"}
+    for argv in commands:
+        args = cli.build_parser().parse_args(argv)  # a bad example would exit 2
+        if args.command != "cil":  # cil's controller FMU exists only after the build above it
+            cli._settle(args)
+        assert "notes" not in args, argv  # no deprecated spelling
 
 
 def test_run_writes_run_csv_and_png_into_the_out_folder(tmp_path, capsys):
