@@ -239,3 +239,13 @@ def test_killed_master_leaves_no_temp_folder_and_streams_its_csv(tmp_path, ssp, 
     assert child.returncode == 128 + sig, err
     assert "Traceback" not in err and "interrupted" in err
     assert list(work.iterdir()) == [] and not part.exists() and not out.exists()
+
+
+def test_simulate_out_into_a_missing_folder_creates_it(tmp_path, ssp):
+    """`--out` names a folder: a missing one (and its parents) is made before the run, so the run's CSV lands
+    in it (the command loads FMUs and ends its process: a child process)."""
+    out = tmp_path / "new" / "deeper"
+    done = subprocess.run([sys.executable, "-m", "raybot_fmu.cli", "simulate", str(ssp), "--stop-time", "0.01",
+                           "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["simulate.csv"] and f"wrote {out / 'simulate.csv'}" in done.stdout
