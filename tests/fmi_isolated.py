@@ -86,30 +86,6 @@ def run_fmpy(cfg: dict) -> dict:
     out["rollback"] = {"first": first, "again": again, "deserialized": plant.getReal([vr["x"], vr["v"]])}
 
     ctrl, cvr = _fmu(cfg["fmus"]["controller"], "controller", log)
-    n = 2000
-    ins, outs = [cvr["x"], cvr["v"]], [cvr["F"]]
-    timing = {}
-    t0 = time.perf_counter()
-    for k in range(n):
-        ctrl.doStep(k * 1e-3, 1e-3)
-    timing["doStep_controller_us"] = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
-    for k in range(n):
-        plant.doStep(0.02 + k * 1e-3, 1e-3)
-    timing["doStep_plant_rk4_us"] = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
-    for _ in range(n):
-        ctrl.setReal(ins, [0.1, 0.2])
-    timing["setReal_2_us"] = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
-    for _ in range(n):
-        plant.getReal(list(vr.values()))
-    timing["getReal_8_us"] = (time.perf_counter() - t0) / n * 1e6
-    t0 = time.perf_counter()
-    for _ in range(n):
-        ctrl.getReal(outs)
-    timing["getReal_1_us"] = (time.perf_counter() - t0) / n * 1e6
-    out["timing"] = timing
 
     extra = [_fmu(cfg["fmus"]["plant"], f"plant{i}", log)[0] for i in range(3)]  # many instances, one module
     out["instances"] = len(extra)

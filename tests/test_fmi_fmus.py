@@ -170,14 +170,3 @@ def test_build_is_cached(toy):
         assert changed != toy["ssp"] and read_ssp(changed).parameters["controller.kp"] == 31.0
     finally:
         toy["vehicle"].write_text(fmi_toy.TOY_VEHICLE)
-
-
-def test_report_timings(toy, capsys):
-    """Not an assertion on speed: prints the measured overheads for docs/performance.md."""
-    timing = toy["fmpy"]["timing"]
-    assert all(0 < v < 1e4 for v in timing.values())
-    with capsys.disabled():
-        print("\nFMI timings (us/call):", {k: round(v, 1) for k, v in timing.items()},
-              "| master wall 2 s @ 0.01:", round(toy["fmpy"]["master"]["0.01"]["wall"], 4),
-              "| fmpy simulate_ssp:", round(toy["fmpy"]["fmpy_ssp"]["wall"], 4),
-              "| libcosim:", round(toy["libcosim"]["ssp"]["wall"], 4))

@@ -158,13 +158,3 @@ def test_fmu_state_rollback_repeats_steps_bit_for_bit(cosim):
     first, again, deserialized = r["repeats"]
     assert first == again == deserialized
     assert first != r["before"]
-
-
-def test_report_real_time_factors(cosim, capsys):
-    """Not a speed assertion: prints the measured wall times (docs/performance.md has the benchmark)."""
-    runs = cosim["ours"]
-    with capsys.disabled():
-        print("\nwall for", STOP, "s:", {k: round(v["wall"], 3) for k, v in runs["gauss_seidel"].items()},
-              "| jacobi", round(runs["jacobi"]["wall"], 3), "| fmpy", round(runs["fmpy_ssp"]["wall"], 3),
-              "| libcosim", round(cosim["libcosim"]["wall"], 3))
-    assert runs["jacobi"]["wall"] > 0
