@@ -85,7 +85,7 @@ def run_fmpy(cfg: dict) -> dict:
     plant.doStep(0.01, 0.01)
     out["rollback"] = {"first": first, "again": again, "deserialized": plant.getReal([vr["x"], vr["v"]])}
 
-    ctrl, cvr = _fmu(cfg["fmus"]["controller"], "controller", log)
+    ctrl, _ = _fmu(cfg["fmus"]["controller"], "controller", log)
 
     extra = [_fmu(cfg["fmus"]["plant"], f"plant{i}", log)[0] for i in range(3)]  # many instances, one module
     out["instances"] = len(extra)
