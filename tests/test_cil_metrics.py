@@ -77,3 +77,20 @@ def test_depth_change_starts_at_the_vehicles_own_depth_and_speed():
     assert s.reference("depth_ref", 0.0, 9.9) == pytest.approx(0.3) and s.reference("depth_ref", 6.0, 9.9) == pytest.approx(0.5)
     assert s.reference("speed_ref", 0.0, 9.9) == 0.25
     assert scenario("heading_step").for_vehicle(0.3, 0.2) == scenario("heading_step")
+
+
+def test_current_scenario_is_skipped_with_its_reason_on_a_still_water_plant_and_runs_in_moving_water():
+    from raybot_fmu.cil.runner import applicable
+    from raybot_fmu.cil.scenarios import scenario
+    from raybot_fmu.components import vehicle_file
+    from raybot_fmu.control.contract import controller_contract
+
+    path, _ = vehicle_file("raybot_tail")
+    contract = controller_contract(path)
+    current, saturation = scenario("current"), scenario("saturation")
+    runnable, skipped = applicable([current, saturation], contract, moving_water=False)
+    assert runnable == [saturation]
+    assert skipped == [(current, "n/a: needs a current in the vehicle file ([environment] current; without one the "
+                                 "plant has none)")]
+    runnable, skipped = applicable([current, saturation], contract, moving_water=True)
+    assert runnable == [current, saturation] and skipped == []

@@ -36,6 +36,6 @@ def cil_run(cil_cache):
         s = by_name(scenario) if isinstance(scenario, str) else scenario
         results, skipped = run_suite(Path(controller_fmu), vehicle, [s], jobs=1, cache_dir=cil_cache)
         if skipped:
-            pytest.skip(f"scenario '{s.name}' needs depth-loop commands, which {vehicle}'s contract has not")
+            pytest.skip(f"scenario '{s.name}' on {vehicle}: {skipped[0][1]}")
         return results[0]
     return run

@@ -28,6 +28,7 @@ from ..control.contract import controller_contract, require_fmu
 from ..errors import RaybotError
 from ..fmi.build import ensure_system
 from ..fmi.ssp import Element, ssv_xml
+from ..hydro.parameters import moving_water
 from ..multibody.fmu import initial_ports
 from ..spatial import quat_to_euler
 from ..study.engine import run_points
@@ -55,10 +56,20 @@ class ScenarioResult:
         return not self.failures
 
 
-def applicable(scenarios: Sequence[Scenario], contract) -> tuple[list[Scenario], list[Scenario]]:
-    """(runnable, skipped): depth scenarios need depth-loop commands in the contract."""
-    depth = len(contract.commands) > 1
-    return [s for s in scenarios if depth or not s.needs_depth], [s for s in scenarios if s.needs_depth and not depth]
+def why_not(scenario: Scenario, contract, moving_water: bool) -> str | None:
+    """Why the scenario cannot run on this plant and controller (None: it can): a depth scenario needs depth-loop
+    commands in the contract; a current needs the current terms, built only when the vehicle file sets a current."""
+    if scenario.needs_depth and len(contract.commands) <= 1:
+        return "n/a: needs depth-loop commands in the contract"
+    if any(scenario.current) and not moving_water:
+        return "n/a: needs a current in the vehicle file ([environment] current; without one the plant has none)"
+    return None
+
+
+def applicable(scenarios: Sequence[Scenario], contract, moving_water: bool) -> tuple[list[Scenario], list[tuple]]:
+    """(runnable, skipped as (scenario, reason)) for this plant and controller (`why_not`)."""
+    reasons = [(s, why_not(s, contract, moving_water)) for s in scenarios]
+    return [s for s, r in reasons if r is None], [(s, r) for s, r in reasons if r is not None]
 
 
 def evaluate(scenario: Scenario, series: dict[str, np.ndarray], servo_travel: float, servo_rate: float) -> ScenarioResult:
@@ -154,11 +165,11 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
               build: str | None = None, scheduler: str | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
     """Check the FMU against the contract, then run the scenarios in the plant SSP of the `build` (default
     fmi.build.default_build()), each a task of the study engine (`jobs` local workers, or the `scheduler`'s
-    cluster); returns (results, skipped scenarios)."""
+    cluster); returns (results, skipped as (scenario, reason))."""
     path, spec = vehicle_file(vehicle)
     contract = controller_contract(path)
     require_fmu(Path(controller_fmu), contract)
-    runnable, skipped = applicable(scenarios, contract)
+    runnable, skipped = applicable(scenarios, contract, moving_water(spec.environment))
     runnable = [s.for_vehicle(-float(spec.initial.position[2]), float(spec.initial.velocity[0])) for s in runnable]
     ssp = ensure_system(path, components_for(spec), cache_dir=cache_dir, build=build)
     hydro = next(c for c in components_for(spec) if c.name == "hydro").create(path).ports
@@ -175,7 +186,7 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
     return results, skipped
 
 
-def table(results: Sequence[ScenarioResult], skipped: Sequence[Scenario] = ()) -> str:
+def table(results: Sequence[ScenarioResult], skipped: Sequence[tuple] = ()) -> str:
     """The PASS/FAIL table (metrics, then the failed thresholds)."""
     cols = ("rise_time", "settling_time", "overshoot", "rms_error", "effort", "violations")
     head = f"{'scenario':<14s} {'rise [s]':>9s} {'settle [s]':>10s} {'overshoot':>9s} {'RMS err':>9s} " \
@@ -187,7 +198,7 @@ def table(results: Sequence[ScenarioResult], skipped: Sequence[Scenario] = ()) -
         verdict = "PASS" if r.passed else "FAIL: " + "; ".join(r.failures)
         lines.append(f"{r.scenario.name:<14s} {cells[0]:>9s} {cells[1]:>10s} {cells[2]:>9s} {cells[3]:>9s} "
                      f"{cells[4]:>8s} {cells[5]:>9s}  {verdict}")
-    lines += [f"{s.name:<14s} {'n/a: needs depth-loop commands in the contract':>60s}" for s in skipped]
+    lines += [f"{s.name:<14s} {reason}" for s, reason in skipped]
     return "\n".join(lines)
 
 
