@@ -5,7 +5,7 @@ import pytest
 
 from raybot_fmu.hydro import EnvironmentSpec, FilterState, compile_hydro, estimate_added_mass, fluid_wrenches
 from raybot_fmu.errors import VehicleFileError
-from raybot_fmu.hydro.lift import attack_angle, folded_attack_angle, normal_coefficient, sine_law
+from raybot_fmu.hydro.lift import attack_angle, folded_attack_angle, munk_arm, normal_coefficient, sine_law
 from raybot_fmu.hydro.params import parse_body_hydro
 from raybot_fmu.spatial import R_to_quat, quat_to_R
 from raybot_fmu.tables import Table
@@ -15,14 +15,14 @@ RHO = 1000.0
 STALL = np.radians(20)
 
 
-def fin_model(environment=None, shape=None, **keys):
-    """One body whose only load is its lifting surface (unless keys switch more on)."""
+def fin_model(environment=None, shape=None, M_A=None, **keys):
+    """One body whose only load is its lifting surface (unless keys switch more on; M_A: its 6x6 added mass)."""
     table = {"buoyancy": False, "added_mass": False, "drag": False, "froude_krylov": False,
              "lift_area": 0.02, "chord_length": 0.1, "normal_coefficient": 1.4, "stall_angle": float(STALL)}
     table.update(keys)
     hydro = parse_body_hydro(Table(table, "<test>", "body 'fin'.hydro"))
     body = BodySpec(name="fin", mass=1.0, inertia=np.eye(3), volume=0 if shape is None else shape.volume(),
-                    shape=shape, hydro=hydro)
+                    shape=shape, hydro=hydro, added_mass=M_A)
     return compile_hydro(VehicleSpec(name="fin", bodies=(body,), environment=environment))
 
 
@@ -185,3 +185,52 @@ def test_post_stall_normal_force_rises_from_the_stall_value_to_the_broadside_pla
 def test_post_stall_needs_a_stall_below_90_degrees():
     with pytest.raises(VehicleFileError, match="stall_angle"):
         parse_body_hydro(Table({"lift_area": 0.1, "post_stall": True, "stall_angle": np.pi / 2}, "<test>", "b"))
+
+
+# A 2-D strip of chord c = 0.1 m and span 0.2 m (A = 0.02 m^2) in thin-aerofoil theory: lift slope 2 pi
+# (C_N0 = 4 stall gives pi C_N0 / (2 stall) = 2 pi), added mass pi rho (c/2)^2 per span broadside, 0 edgewise.
+STRIP_C0 = 4 * float(STALL)
+STRIP_M_A = np.diag([0.0, 0.0, np.pi * RHO * 0.05 ** 2 * 0.2, 0.0, 0.0, 0.0])
+
+
+def strip_model(**keys):
+    """The strip with its Munk moment in C_A (added_mass on), mid-chord at the body origin."""
+    return fin_model(M_A=STRIP_M_A, added_mass=True, normal_coefficient=STRIP_C0, **keys)
+
+
+def test_thin_aerofoil_normal_force_of_a_strip_is_placed_at_mid_chord_at_small_angles():
+    """Thin-aerofoil theory: lift at c/4 = lift at mid-chord + Munk couple, so the lever that removes C_A's
+    Munk moment from the quarter-chord law is c/4 at small angles, and finite (no 0/0) at alpha = 0."""
+    scale = STRIP_M_A[2, 2] / (0.5 * RHO * 0.02)
+    for alpha in (0.0, 1e-3, -1e-3):
+        assert munk_arm(alpha, STRIP_C0, STALL, 0.0, scale) == pytest.approx(0.1 / 4, rel=1e-5)
+
+
+def test_steady_strip_pitching_moment_about_mid_chord_is_the_quarter_chord_lift_moment_once():
+    """Translation at alpha = 0.01 rad: total M_y about mid-chord (C_A's Munk moment + the normal force) equals
+    thin-aerofoil theory's L c/4 = pi rho U^2 (c/2)^2 alpha s with cp_net_of_munk; without it the moment is
+    counted twice (the quarter-chord placement and C_A's Munk couple each carry it)."""
+    speed, alpha = 1.5, 0.01
+    v = speed * np.array([np.cos(alpha), 0.0, np.sin(alpha)])
+    theory = np.pi * RHO * speed ** 2 * 0.05 ** 2 * alpha * 0.2
+    once = wrench(strip_model(cp_net_of_munk=True), v)[4]
+    twice = wrench(strip_model(), v)[4]
+    assert once == pytest.approx(theory, rel=0.01)
+    assert twice == pytest.approx(2 * theory, rel=0.01)
+
+
+@pytest.mark.parametrize("alpha", [0.1, 0.3, 0.6, 1.0, 1.4])
+def test_net_of_munk_total_moment_is_the_cp_law_whatever_c_a_carries(alpha):
+    """Steady translation at any angle, post-stall law on: with cp_net_of_munk the normal force and C_A's Munk
+    moment together give exactly the moment of the travelling-CP law alone (added mass off), force unchanged."""
+    keys = dict(post_stall=True, tangential_coefficient=0.1, leading_edge=[0.08, 0.0, 0.0])
+    for direction in (1.0, -1.0):
+        v = 1.3 * np.array([direction * np.cos(alpha), 0.0, -np.sin(alpha)])
+        net = wrench(strip_model(cp_net_of_munk=True, **keys), v)
+        law = wrench(fin_model(normal_coefficient=STRIP_C0, **keys), v)
+        assert np.allclose(net, law, rtol=1e-9, atol=1e-12)
+
+
+def test_net_of_munk_needs_a_positive_normal_coefficient():
+    with pytest.raises(VehicleFileError, match="normal_coefficient"):
+        parse_body_hydro(Table({"lift_area": 0.1, "cp_net_of_munk": True, "normal_coefficient": 0.0}, "<test>", "b"))

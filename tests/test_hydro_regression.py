@@ -4,8 +4,9 @@ tests/data/hydro_regression.npz holds poses and velocities from a short simulate
 raybot_tail and raybot_full, some of them lifted so that the bodies straddle z = 0, and the wrenches
 and lag states that `loads` evaluated with plain numpy computed for them (first before the loads were
 compiled into a CasADi kernel; recomputed so when the centre of pressure began to travel with the attack
-angle, and again when the shipped caudal fin got its reactive thrust and the disc its post-stall normal
-force — intended changes of the physics). Variants switch on the terms the shipped files leave off: unsteady lift, leading-edge
+angle, again when the shipped caudal fin got its reactive thrust and the disc its post-stall normal
+force, and when the shipped lifting surfaces placed their normal force net of C_A's Munk moment
+(`cp_net_of_munk`) — intended changes of the physics). Variants switch on the terms the shipped files leave off: unsteady lift, leading-edge
 suction, a constant plus oscillating current, and a lifting-area scale.
 """
 

@@ -39,6 +39,18 @@ def normal_coefficient(alpha, c0, stall, post_stall_slope):
     return where(less(np.abs(alpha), stall), c0 * np.sin((0.5 * np.pi) * alpha / stall), beyond)
 
 
+def munk_arm(alpha, c0, stall, post_stall_slope, scale):
+    """e_M = scale sin|alpha| cos(alpha) / |C_N(alpha)| [m], scale = (m_n - m_c) / (1/2 rho A_cs) [m].
+
+    The lever on the chord at which the steady normal force N = q C_N(alpha) has the steady Munk moment
+    (m_n - m_c) v_c v_n that C_A(nu) nu already applies (docs/hydrodynamics.md, "Munk moment").
+    At alpha -> 0 it tends to scale / (C_N0 pi / (2 stall)); |alpha| is held >= 1e-6 so no 0/0 is formed.
+    """
+    a = where(less(np.abs(alpha), 1e-6), 1e-6, np.abs(alpha))
+    cn = normal_coefficient(a, c0, stall, post_stall_slope)
+    return scale * np.sin(a) * np.cos(a) / where(less(cn, 1e-12), 1e-12, cn)
+
+
 def lift_force(normal_force, q, alpha_f, side, chord, normal, tangential_c0, stall, suction_efficiency):
     """Eq. (6)-(7): F = -N n + (eta N tan(alpha_f) [|alpha_f| < stall] - q C_T(|alpha_f|)) sign(v_av.c) c.
 

@@ -27,7 +27,7 @@ from .buoyancy import SurfaceGeometry, buoyancy_force, compile_surface_geometry,
 from .current import current_velocity
 from .drag import drag_wrench
 from .geometry import cross, point_transform, projected_areas
-from .lift import folded_attack_angle, lift_force, normal_coefficient
+from .lift import folded_attack_angle, lift_force, munk_arm, normal_coefficient
 from .parameters import moving_water, parameter_rules, parameter_values, parameters, with_parameters
 from .params import BodyHydroSpec, EnvironmentSpec, body_hydro_error, complete_body_hydro, cp_geometry
 from .reactive import trailing_edge_force
@@ -60,6 +60,8 @@ class HydroModel(KeepsCompiled):
     cp_reference: np.ndarray  # (L, 3) r_0 of params.cp_geometry: mid-chord (travelling CP) or the fixed CP
     cp_reference_transform: np.ndarray  # (L, 3, 6): v_0 = T nu_r, the velocity at r_0 (top rows of point_transform)
     cp_travel: np.ndarray  # (L,) e [m]: r_CP = r_0 + e sign(v_av.c) (1 - 2|alpha_f|/pi) c_cs; 0 where fixed
+    munk_scale: np.ndarray  # (L,) (m_n - m_c) / (1/2 rho A_cs) [m] where cp_net_of_munk (lift.munk_arm), else 0
+    any_net_of_munk: bool
     lift_area: np.ndarray  # (L,)
     normal_c0: np.ndarray  # (L,)
     tangential_c0: np.ndarray  # (L,)
@@ -131,6 +133,10 @@ def compile_hydro(spec) -> HydroModel:
     edge_point = np.array([h.trailing_edge for h in hr], dtype=float).reshape(len(hr), 3)
     cp_reference = np.array([r for r, _ in cp], dtype=float).reshape(len(hl), 3)
 
+    def munk_scale(i, h):  # (m_n - m_c) / (1/2 rho A_cs) from the translational block of the body's M_A
+        m = added[i][:3, :3]
+        return (h.normal @ m @ h.normal - h.chord @ m @ h.chord) / (0.5 * rho * h.lift_area) if h.cp_net_of_munk else 0.0
+
     return HydroModel(
         spec=replace(spec, bodies=tuple(b if b.hydro is None else replace(b, hydro=h) for b, h in zip(bodies, hydro))),
         names=tuple(b.name for b in bodies), density=rho, gravity=spec.gravity, environment=env,
@@ -145,6 +151,8 @@ def compile_hydro(spec) -> HydroModel:
         chord=lift_array(lambda h: h.chord, (3,)), normal=lift_array(lambda h: h.normal, (3,)),
         cp_reference=cp_reference, cp_reference_transform=point_transform(cp_reference)[:, :3, :],
         cp_travel=np.array([e for _, e in cp], dtype=float),
+        munk_scale=array_of([munk_scale(i, h) for i, h in zip(lifting, hl)]).reshape(len(hl)),
+        any_net_of_munk=any(h.cp_net_of_munk for h in hl),
         lift_area=lift_array(lambda h: h.lift_area), normal_c0=lift_array(lambda h: h.normal_coefficient),
         tangential_c0=lift_array(lambda h: h.tangential_coefficient), stall_angle=lift_array(lambda h: h.stall_angle),
         post_stall_slope=lift_array(lambda h: (h.normal_coefficient_90 - h.normal_coefficient) /
@@ -217,7 +225,11 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt):
         v_0 = (model.cp_reference_transform @ nu_r[i][..., None])[..., 0]
         vc_0 = (v_0 * model.chord).sum(axis=-1)
         alpha_0 = folded_attack_angle((v_0 * model.normal).sum(axis=-1), vc_0)
-        travel = model.cp_travel * sign(vc_0) * (1.0 - (2.0 / np.pi) * np.abs(alpha_0))
+        travel = model.cp_travel * (1.0 - (2.0 / np.pi) * np.abs(alpha_0))
+        if model.any_net_of_munk:  # the normal force's share of the CP law: the law minus C_A's Munk moment
+            travel = travel - munk_arm(alpha_0, model.normal_c0, model.stall_angle, model.post_stall_slope,
+                                       model.munk_scale)
+        travel = sign(vc_0) * travel
         r_cp = model.cp_reference + travel[:, None] * model.chord
         v_cp = nu_r[i, :3] + cross(nu_r[i, 3:], r_cp)
         vn = (v_cp * model.normal).sum(axis=-1)

@@ -31,6 +31,7 @@ ADDED_MASS_BLOCKS = (("11", "kg", "translation-translation"), ("12", "kg.m", "tr
 NONNEGATIVE = {"volume", "drag_linear", "drag_quadratic", "drag_coefficient", "lift_area"}
 STILL_WATER = "must stay 0 (the vehicle file sets no current, so the current terms were not built)"
 SHAPELESS = "must stay 0 (the body has no [body.shape] for the projected areas)"
+NET_OF_MUNK = "must be finite and > 0 (cp_net_of_munk: the Munk lever divides by A_cs C_N0)"
 
 
 def added_mass_parameters(body: str, added_mass) -> tuple[Parameter, ...]:
@@ -55,9 +56,11 @@ def moving_water(env: EnvironmentSpec) -> bool:
     return env.current.dtype == object or bool(np.any(env.current != 0) or np.any(env.current_amplitude != 0))
 
 
-def _rule(key: str, shapeless: bool = False) -> str:
+def _rule(key: str, shapeless: bool = False, net_of_munk: bool = False) -> str:
     if key == "drag_coefficient" and shapeless:
         return SHAPELESS
+    if key in ("normal_coefficient", "lift_area") and net_of_munk:
+        return NET_OF_MUNK
     if key == "stall_angle":
         return "must be finite, > 0 and <= pi/2 (< pi/2 with leading-edge suction)"
     if key in ("water_density",):
@@ -84,8 +87,8 @@ def parameters(spec) -> tuple[Parameter, ...]:
             table += [Parameter(f"{b.name}.{key}[{k + 1}]", u, f"body:{b.name}", text, float(v),
                                 _rule(key, b.shape is None)) for k, (u, v) in enumerate(zip(units, getattr(b.hydro, key)))]
         if b.hydro.lift_area > 0:
-            table += [Parameter(f"{b.name}.{key}", unit, "-", text, getattr(b.hydro, key), _rule(key))
-                      for key, unit, text in LIFT]
+            table += [Parameter(f"{b.name}.{key}", unit, "-", text, getattr(b.hydro, key),
+                                _rule(key, net_of_munk=b.hydro.cp_net_of_munk)) for key, unit, text in LIFT]
     return tuple(table)
 
 
@@ -123,7 +126,7 @@ def parameter_rules(spec, p) -> list:
         key = q.name.split(".")[-1].split("[")[0]
         if q.rule in (STILL_WATER, SHAPELESS):
             good = value == 0.0
-        elif key == "water_density":
+        elif key == "water_density" or q.rule == NET_OF_MUNK:
             good = good * less(0.0, value)
         elif key in NONNEGATIVE:
             good = good * (1 - less(value, 0.0))

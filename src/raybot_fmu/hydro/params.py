@@ -59,6 +59,7 @@ class BodyHydroSpec:
     center_of_pressure: np.ndarray | None = None  # m, body frame, fixed; None: placed on the chord (cp_geometry)
     cp_chord_fraction: float = 0.25  # x_0: the CP's distance behind the leading edge at small attack angles / chord
     cp_travel: bool | None = None  # CP moves to mid-chord as |alpha| -> 90 deg; None: unless center_of_pressure
+    cp_net_of_munk: bool = False  # the CP law is the total's: N is placed net of the Munk moment C_A carries
     normal_coefficient: float = 0.0  # C_N0
     tangential_coefficient: float = 0.0  # C_T0
     stall_angle: float = np.pi / 4  # delta_stall, rad
@@ -106,7 +107,7 @@ def parse_body_hydro(table: Table, body: BodySpec | None = None) -> BodyHydroSpe
     d = BodyHydroSpec()
     switches = {k: table.get_bool(k, getattr(d, k)) for k in
                 ("buoyancy", "added_mass", "drag", "lift", "froude_krylov", "unsteady_lift", "leading_edge_suction",
-                 "post_stall", "reactive_thrust")}
+                 "post_stall", "reactive_thrust", "cp_net_of_munk")}
     spec = BodyHydroSpec(
         **switches,
         drag_linear=table.get_array("drag_linear", (6,), d.drag_linear, nonnegative=True),
@@ -132,9 +133,11 @@ def parse_body_hydro(table: Table, body: BodySpec | None = None) -> BodyHydroSpe
     _check_surface_axes(spec, table.error)
     if spec.leading_edge is not None and spec.center_of_pressure is not None:
         raise table.error("center_of_pressure", "give either leading_edge or center_of_pressure, not both")
-    for key in ("unsteady_lift", "leading_edge_suction", "post_stall", "reactive_thrust"):
+    for key in ("unsteady_lift", "leading_edge_suction", "post_stall", "reactive_thrust", "cp_net_of_munk"):
         if getattr(spec, key) and spec.lift_area == 0.0:
             raise table.error(key, "needs a lifting surface (lift_area > 0)")
+    if spec.cp_net_of_munk and spec.normal_coefficient <= 0:
+        raise table.error("normal_coefficient", "must be > 0 with cp_net_of_munk (the Munk lever divides by C_N)")
     if spec.post_stall and spec.stall_angle >= np.pi / 2:
         raise table.error("stall_angle", "must be below pi/2 with post_stall (there is no range beyond stall)")
     if spec.leading_edge_suction and spec.stall_angle >= np.pi / 2:
