@@ -24,16 +24,19 @@ from raybot_fmu.control import identify, reduced
 from raybot_fmu.experiments.runner import run_points
 from raybot_fmu.vehicle import load_vehicle
 
-# (f [Hz], A [rad]), b = 0, by the vehicle's amplitude A_v. At A_v = 0.3: f A <= 0.45 Hz rad, beyond which the loaded
-# servo stops following (f = 2, 2.5 Hz at A = 0.3 reach the same 0.21 m/s as 1.5 Hz; measured), so the fit and
-# the designs stay below it. At A_v = 0.5 (raybot_dive): f A <= 0.75, below the servo's no-load 2 pi f A <= 5.24
-# rad/s, and A <= 0.5: at A = 0.6 the run diverges at dt = 5 ms ((1.0, 0.6) within 2.4 s, (1.25, 0.6) later; measured).
-SURGE = {0.3: [(1.0, 0.3), (1.25, 0.3), (1.5, 0.3), (2.0, 0.2), (1.0, 0.45)],
+# (f [Hz], A [rad]), b = 0, by the vehicle's amplitude A_v. At A_v = 0.3: f A <= 0.3 Hz rad. With the caudal fin's
+# reactive thrust the passive caudal segment swings against the tail root above ~1 Hz, and the speed stops rising
+# with f: at A = 0.3, 1, 1.25 and 1.5 Hz reach 0.309, 0.321, 0.321 m/s from rest (measured 2026-12-17; below 1 Hz it
+# rises about as f, 0.141 m/s at 0.5 Hz), which u_dot = a (f A)^2 - d u|u| cannot follow (surge R^2 0.27 on the
+# older grid up to f A = 0.45), so the fit and the designs stay on the rising branch. At A_v = 0.5 (raybot_dive):
+# f A <= 0.75, below the servo's no-load 2 pi f A <= 5.24 rad/s, and A <= 0.5: at A = 0.6 the run diverges at
+# dt = 5 ms ((1.0, 0.6) within 2.4 s, (1.25, 0.6) later; measured with the quasi-steady model).
+SURGE = {0.3: [(0.5, 0.3), (0.75, 0.3), (1.0, 0.3), (0.75, 0.2), (0.5, 0.45)],
          0.5: [(1.0, 0.5), (1.25, 0.5), (1.5, 0.5), (2.0, 1 / 3), (1.5, 0.4)]}
 # yaw: each run starts cruising at f (A = A_v, zero bias) at the speed the surge run of that f reached
 # from rest, the bias steps to b at BIAS_TIME and the heading is followed for the rest of the run (the yaw
 # fit takes the measured u(t) as an input, so the speed need not be exactly steady)
-CRUISE = (1.0, 1.25, 1.5)  # f [Hz], each one of the SURGE points at A = A_v
+CRUISE = {0.3: (0.5, 0.75, 1.0), 0.5: (1.0, 1.25, 1.5)}  # f [Hz] by A_v, each one of the SURGE points at A = A_v
 BIASES = (-0.3, -0.15, 0.15, 0.3)  # rad
 BIAS_TIME = 6.0  # s
 YAW_DURATION = 22.0  # s
@@ -74,7 +77,7 @@ def main() -> None:
     if amplitude not in SURGE:
         parser.error(f"{args.vehicle}: no surge grid for its [controller] amplitude {amplitude} rad (known: "
                      f"{', '.join(map(str, SURGE))})")
-    surge_grid = SURGE[amplitude]
+    surge_grid, cruise_f = SURGE[amplitude], CRUISE[amplitude]
     points = [(args.vehicle, f, A, 0.0, args.duration, args.dt, 0.0, 0.0, None, None) for f, A in surge_grid]
     runs = run_points(_run, points, label="surge runs")
     averaged = [identify.averaged_rates(run, p[1]) for run, p in zip(runs, points)]
@@ -82,7 +85,7 @@ def main() -> None:
     cruise = {f: a for (f, A), a in zip(surge_grid, averaged) if A == amplitude}
     reached = {f: float(a["u"][-1]) for f, a in cruise.items()}
     yaw_points = [(args.vehicle, f, amplitude, b, YAW_DURATION, args.dt, reached[f], BIAS_TIME, None, None)
-                  for f in CRUISE for b in BIASES]
+                  for f in cruise_f for b in BIASES]
     depth_loop = spec.controller.depth.enabled
     trim = {(f, A): float(a["beta"][a["t"] >= a["t"][-1] - TRIM_WINDOW].mean()) for (f, A), a in zip(surge_grid, averaged)}
     held = [(f, A, a) for (f, A), a in zip(surge_grid, averaged)
@@ -96,7 +99,7 @@ def main() -> None:
     points += yaw_points
     # the yaw law from 2 s before the step on (the cruise start's own settling excluded)
     yaw_runs = [{k: v[a["t"] >= BIAS_TIME - 2.0] for k, v in a.items()} for a in averaged[len(surge_grid):]]
-    yaw, yaw_fit = identify.fit_yaw(yaw_runs, tau_min=0.5 / max(CRUISE))
+    yaw, yaw_fit = identify.fit_yaw(yaw_runs, tau_min=0.5 / max(cruise_f))
     depth, depth_fit = identify.fit_depth(depth_runs) if depth_loop else ({}, None)
     servo = spec.actuator.servo
     tip = max(f * A for f, A in surge_grid)
@@ -129,7 +132,7 @@ def main() -> None:
                                    "depth_rms_error": float(np.sqrt(np.mean((x[2] - a["depth"]) ** 2)))})
     fit = {"surge_equation": surge_fit, "yaw_equation": yaw_fit, "runs": trajectories,
            "grid": {"dt": args.dt, "duration": args.duration, "surge": surge_grid,
-                    "yaw": {"cruise": CRUISE, "biases": BIASES, "bias_time": BIAS_TIME, "duration": YAW_DURATION}}}
+                    "yaw": {"cruise": cruise_f, "biases": BIASES, "bias_time": BIAS_TIME, "duration": YAW_DURATION}}}
     if depth_loop:
         fit |= {"depth_equation": depth_fit, "depth_runs": depth_trajectories}
         fit["grid"]["depth"] = {"trim_bend": [[f, A, b] for (f, A), b in trim.items()], "bends": BENDS,

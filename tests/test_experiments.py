@@ -7,7 +7,7 @@ from raybot_fmu.experiments.glide import sweep_glide
 from raybot_fmu.experiments.maneuvers import REF, VEHICLES, maneuver_spec, run_maneuvers, schedule
 from raybot_fmu.spatial import quat_to_euler
 from raybot_fmu.system import compile_system, default_references, simulate_system
-from raybot_fmu.experiments.tailbeat import beat_frequency, sweep_tailbeat
+from raybot_fmu.experiments.tailbeat import beat_frequency, sweep_tailbeat, swim
 from raybot_fmu.vehicle import load_vehicle
 
 
@@ -19,27 +19,39 @@ def test_beat_frequency_of_a_sine():
 @pytest.fixture(scope="module")
 def sweep():
     # coarse Fig. 10 grid; 12 s swims at dt = 2.5 ms (the paper-grade run is orchestration/fig10_tailbeat_sweep.py)
-    return sweep_tailbeat("raybot_tail", [1.5, 2.0, 3.0], duration=12.0, window=3.0, dt=2.5e-3, jobs=2)
+    rows = sweep_tailbeat("raybot_tail", [0.5, 1.0, 1.5, 2.0, 3.0], duration=12.0, window=3.0, dt=2.5e-3, jobs=2)
+    return {row["frequency_hz"]: row for row in rows}
 
 
 def test_tail_amplitude_falls_with_frequency(sweep):
-    amplitude = [row["tail_amplitude_m"] for row in sweep]
-    assert amplitude[0] > amplitude[1] > amplitude[2]  # the servo cannot follow: Fig. 10 top
+    amplitude = [sweep[f]["tail_amplitude_m"] for f in (1.0, 1.5, 2.0, 3.0)]
+    # Fig. 10 top; measured 0.159, 0.103, 0.069, 0.036 m: the passive caudal segment swings against the tail root
+    assert amplitude[0] > amplitude[1] > amplitude[2] > amplitude[3]
     assert 0.03 < amplitude[0] < 0.3  # centimetres at the tip, less than the 0.3 m tail could sweep
 
 
-def test_cruising_speed_rises_from_2_to_3_hz_and_strouhal_in_the_swimming_range(sweep):
-    speed = {row["frequency_hz"]: row["cruise_speed_m_s"] for row in sweep}
-    # Fig. 10 bottom: faster beats, faster swim up to the servo's limit (2 pi f A = 5.24 rad/s at 2.8 Hz);
-    # measured 0.216 and 0.226 m/s. The 1.5 Hz swim is not steady after 12 s (the ray porpoises, pitch
-    # -16 .. +26 deg over 30 s, docs/validation.md): 0.252 m/s here, 0.163 m/s over 20-30 s.
-    assert speed[3.0] > speed[2.0] > 0.1
-    row = next(r for r in sweep if r["frequency_hz"] == 2.0)
+def test_cruising_speed_rises_with_frequency_below_the_tail_resonance_and_strouhal_in_the_swimming_range(sweep):
+    # Fig. 10 bottom, 0.5 -> 1 Hz: measured 0.125 -> 0.303 m/s (about as f). Above ~1 Hz the speed levels off
+    # (0.314, 0.298, 0.260 here, still accelerating at 3 Hz; 0.321, 0.315, 0.299 m/s over 20-30 s): the
+    # issue's "rising up to the servo's limit" does not hold there (docs/validation.md)
+    assert sweep[1.0]["cruise_speed_m_s"] > 1.8 * sweep[0.5]["cruise_speed_m_s"] > 0.1
+    row = sweep[2.0]
     assert row["strouhal"] == pytest.approx(2.0 * row["tail_amplitude_m"] / row["cruise_speed_m_s"])
     # with the caudal fin's reactive thrust (Lighthill) the ray swims at the Strouhal numbers of swimming
-    # animals and robots, 0.2-0.8 (measured 0.62 at 2 Hz, 0.44 at 3 Hz; 1.2-1.6 with the quasi-steady loads
-    # alone, docs/validation.md)
-    assert all(0.2 < r["strouhal"] < 0.8 for r in sweep if r["frequency_hz"] >= 2.0)
+    # animals and robots, 0.2-0.8 (measured 0.52, 0.49, 0.47, 0.41 at 1-3 Hz; 1.2-2.3 with the quasi-steady
+    # loads alone, docs/validation.md)
+    assert all(0.2 < sweep[f]["strouhal"] < 0.8 for f in (1.0, 1.5, 2.0, 3.0))
+
+
+def test_swim_at_1_5_hz_holds_pitch_and_height_without_porpoising():
+    """Munk moment counted once (cp_net_of_munk): over the last 6 s of a 20 s swim the disc's pitch varies by
+    0.06 deg and its height by 0.05 mm (measured); with the Munk moment counted twice (the option off) the same
+    swim porpoises, 25.9 deg and 23 mm."""
+    model, out = swim("raybot_tail", 1.5, 0.3, 20.0, 2.5e-3)
+    keep = out["time"] >= out["time"][-1] - 6.0
+    _, pitch, _ = quat_to_euler(out["q"][keep, model.root])
+    assert np.degrees(np.ptp(pitch)) < 2.0
+    assert np.ptp(out["r"][keep, model.root, 2]) < 0.005
 
 
 def test_glide_speed_falls_as_the_glide_angle_rises():
