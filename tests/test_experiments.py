@@ -55,14 +55,14 @@ def test_swim_at_1_5_hz_holds_pitch_and_height_without_porpoising():
 
 
 def test_glide_speed_falls_as_the_glide_angle_rises():
-    # centred ballast: the disc parachutes (80 deg, 0.19 m/s, steady); 8.5 cm forward the travelling centre
-    # of pressure trims it at a small attack angle: a shallow, faster glide (26 deg, 0.22 m/s after 20 s).
-    # Beyond ~10 cm no trim exists and the ray pitches over (docs/validation.md).
-    rows = sweep_glide("raybot_full", [0.0, 0.085], duration=20.0, window=3.0, dt=5e-3, jobs=2)
+    # centred ballast: the disc glides steeply (59 deg, 0.19 m/s, steady over 20-24 s); 4 cm forward the travelling
+    # centre of pressure trims it at a small attack angle: a shallow, faster glide (16 deg, 0.31 m/s). With the
+    # Munk moment counted once no trim exists from ~6 cm on: the ray pitches over (docs/validation.md).
+    rows = sweep_glide("raybot_full", [0.0, 0.04], duration=20.0, window=3.0, dt=5e-3, jobs=2)
     steep, shallow = rows
     assert steep["steady"] and abs(steep["pitch_deg"]) < 2.0
     assert steep["glide_angle_deg"] > shallow["glide_angle_deg"] + 30.0
-    assert steep["glide_speed_m_s"] * 1.08 < shallow["glide_speed_m_s"]  # Fig. 5C: speed inversely related to angle
+    assert steep["glide_speed_m_s"] * 1.2 < shallow["glide_speed_m_s"]  # Fig. 5C: speed inversely related to angle
     assert all(r["glide_angle_deg"] > 0 for r in rows)  # negatively buoyant: it descends
 
 
