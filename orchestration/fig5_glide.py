@@ -10,5 +10,5 @@ import sys
 from raybot_fmu.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main(["glide", "--vehicle", "raybot_full", "--ballast-x=-0.04,-0.02,0,0.01,0.02,0.03,0.04,0.06,0.07,0.08,0.09,0.1,0.11,0.12",
-                   *sys.argv[1:]]))
+    grid = "-0.04,-0.02,0,0.01,0.02,0.03,0.04,0.06,0.07,0.08,0.09,0.1,0.11,0.12"
+    sys.exit(main(["glide", "--vehicle", "raybot_full", f"--ballast-x={grid}", *sys.argv[1:]]))
