@@ -234,3 +234,17 @@ def test_net_of_munk_total_moment_is_the_cp_law_whatever_c_a_carries(alpha):
 def test_net_of_munk_needs_a_positive_normal_coefficient():
     with pytest.raises(VehicleFileError, match="normal_coefficient"):
         parse_body_hydro(Table({"lift_area": 0.1, "cp_net_of_munk": True, "normal_coefficient": 0.0}, "<test>", "b"))
+
+
+def test_net_of_munk_parameters_refuse_a_zero_normal_coefficient_or_area():
+    """The FMU parameters disc.normal_coefficient and disc.lift_area (raybot_tail: cp_net_of_munk on) must stay > 0."""
+    from raybot_fmu.hydro.parameters import parameter_rules, parameter_values, parameters
+    from raybot_fmu.vehicle import load_vehicle
+
+    spec = compile_hydro(load_vehicle("raybot_tail")).spec
+    names = [q.name for q in parameters(spec)]
+    assert all(bool(ok) for ok in parameter_rules(spec, parameter_values(spec)))
+    for key in ("disc.normal_coefficient", "disc.lift_area"):
+        p = parameter_values(spec)
+        p[names.index(key)] = 0.0
+        assert [names[k] for k, ok in enumerate(parameter_rules(spec, p)) if not ok] == [key]
