@@ -105,7 +105,8 @@ def fig11_table(out: Path) -> str:
 TABLES = {t.name: t for t in (
     Table("fig10", ("sweep", "tailbeat", "raybot_tail", "--freqs", "0.5,1,1.5,2,2.5,3", "--stop-time", "30",
                     "--window", "10"), fig10_table, (("tailbeat_sweep.png", "fig10_tailbeat_sweep.png"),)),
-    Table("fig5", ("glide", "raybot_full", "--ballast-x", "0,0.02,0.04,0.06,0.07,0.08,0.09,0.1,0.11,0.12",
+    Table("fig5", ("glide", "raybot_full",
+                   "--ballast-x=-0.04,-0.02,0,0.01,0.02,0.03,0.04,0.06,0.07,0.08,0.09,0.1,0.11,0.12",
                    "--stop-time", "24", "--window", "4"), fig5_table, (("glide.png", "fig5_glide.png"),)),
     Table("fig11", ("maneuvers", "--stop-time", "30"), fig11_table,
           tuple((f"maneuver_{n}.png", f"fig11_{n}.png") for n in ("straight", "turn", "dive"))),
