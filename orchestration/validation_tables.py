@@ -64,19 +64,24 @@ def power_law(angle_deg: np.ndarray, speed: np.ndarray) -> tuple[float, float, f
     return float(np.exp(log_a)), float(b), float(np.sqrt(np.mean(residual ** 2)))
 
 
+LEVEL_PITCH_DEG = 10.0
+
+
 def fig5_table(out: Path) -> str:
     """Glide angle, speed along the path, pitch and steadiness per ballast position; the power law U = a theta^b
-    fitted over the steady glides."""
+    fitted over the steady glides with the disc level (the seed's rays glide level; a steady nose-down dive or a
+    nose-up parachute is another regime)."""
     c = read_csv(out / "glide.csv")
     lines = ["| x_b [m] | glide angle [deg] | speed [m/s] | pitch (+ nose down) [deg] | steady |",
              "|---|---|---|---|---|"]
     lines += [f"| {x:g} | {g:.1f} | {u:.3f} | {p:.1f} | {'yes' if s else 'no'} |" for x, g, u, p, s in
               zip(c["ballast_x_m"], c["glide_angle_deg"], c["glide_speed_m_s"], c["pitch_deg"], c["steady"])]
-    steady = c["steady"] > 0
-    if steady.sum() >= 2:
-        a, b, rms = power_law(c["glide_angle_deg"][steady], c["glide_speed_m_s"][steady])
-        lines += ["", f"Power law over the {steady.sum()} steady glides ({c['glide_angle_deg'][steady].min():.0f}–"
-                      f"{c['glide_angle_deg'][steady].max():.0f}°): U = {a:.3f} θ^{b:.3f} (θ in degrees, U in m/s; "
+    level = (c["steady"] > 0) & (np.abs(c["pitch_deg"]) < LEVEL_PITCH_DEG)
+    if level.sum() >= 2:
+        a, b, rms = power_law(c["glide_angle_deg"][level], c["glide_speed_m_s"][level])
+        lines += ["", f"Power law over the {level.sum()} steady glides with the disc level (|pitch| < "
+                      f"{LEVEL_PITCH_DEG:g}°; {c['glide_angle_deg'][level].min():.0f}–"
+                      f"{c['glide_angle_deg'][level].max():.0f}°): U = {a:.3f} θ^{b:.3f} (θ in degrees, U in m/s; "
                       f"rms residual {100 * rms:.1f} %)."]
     return "\n".join(lines) + "\n"
 

@@ -43,17 +43,19 @@ def test_replace_block_rewrites_only_between_its_markers():
         vt.replace_block(text, "fig10", "new\n")
 
 
-def test_fig5_table_fits_the_power_law_over_the_steady_glides_only(tmp_path):
-    angle = np.array([20.0, 40.0, 80.0, 60.0])
+def test_fig5_table_fits_the_power_law_over_the_steady_level_glides_only(tmp_path):
+    angle = np.array([20.0, 40.0, 80.0, 60.0, 70.0])
     speed = 0.3 * angle ** -0.1
     speed[3] = 0.5  # an unsteady glide off the law: not fitted
-    write_csv(tmp_path / "glide.csv", {"ballast_x_m": [0.1, 0.05, 0.0, 0.12], "glide_angle_deg": angle,
-                                       "glide_speed_m_s": speed, "pitch_deg": [1, 2, 3, 30],
-                                       "steady": [1, 1, 1, 0]})
+    speed[4] = 1.1  # a steady nose-down dive (pitch 70 deg) off the law: not fitted
+    write_csv(tmp_path / "glide.csv", {"ballast_x_m": [0.1, 0.05, 0.0, 0.12, 0.08], "glide_angle_deg": angle,
+                                       "glide_speed_m_s": speed, "pitch_deg": [1, 2, 3, 30, 70],
+                                       "steady": [1, 1, 1, 0, 1]})
     table = vt.fig5_table(tmp_path)
     assert f"| 0.05 | 40.0 | {0.3 * 40 ** -0.1:.3f} | 2.0 | yes |" in table
-    assert "| 0.12 | 60.0 | 0.500 | 30.0 | no |" in table
-    assert "over the 3 steady glides (20–80°): U = 0.300 θ^-0.100" in table and "rms residual 0.0 %" in table
+    assert "| 0.12 | 60.0 | 0.500 | 30.0 | no |" in table and "| 0.08 | 70.0 | 1.100 | 70.0 | yes |" in table
+    assert "over the 3 steady glides with the disc level (|pitch| < 10°; 20–80°): U = 0.300 θ^-0.100" in table
+    assert "rms residual 0.0 %" in table
 
 
 def test_fig11_table_reports_distances_heading_and_ranges(tmp_path):
