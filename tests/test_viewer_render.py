@@ -102,7 +102,7 @@ def test_movie_writes_one_frame_per_step_of_the_run_headless(fmt, run_csv, tmp_p
     out = tmp_path / "movie"
     assert main(["movie", str(run_csv), "--out", str(out), "--format", fmt, "--fps", "5", "--width", "320",
                  "--height", "240"]) == 0
-    frames = imread(out / f"raybot_full.{fmt}", index=None)
-    assert sorted(p.name for p in out.iterdir()) == [f"raybot_full.{fmt}"]
+    frames = imread(out / f"run.{fmt}", index=None)
+    assert sorted(p.name for p in out.iterdir()) == [f"run.{fmt}"]
     assert frames.shape[0] == 6 and frames.shape[1:3] == (240, 320)  # 0, 0.2, .., 1 s
     assert np.abs(frames[-1].astype(float) - frames[0]).mean() > 1.0  # the ray moved between them
