@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
+import math
+from typing import Callable
+
 import numpy as np
 
 
 class RaybotError(Exception):
     """Base of all errors raised for a user's input (not for programming errors)."""
+
+
+def finite_number(text, refuse: Callable[[str], RaybotError]) -> float:
+    """float(text) when it reads as a finite number; else raise refuse(why), why = "is not a number" or
+    "is not finite" (the caller's error names where the text came from)."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise refuse("is not a number") from None
+    if not math.isfinite(value):
+        raise refuse("is not finite")
+    return value
 
 
 class VehicleFileError(RaybotError):

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Sequence
 from xml.etree import ElementTree as ET
 
-from ..errors import RaybotError
+from ..errors import RaybotError, finite_number
 from .ports import Port, unit_exponents
 
 NS = {
@@ -273,13 +273,7 @@ def _time(element: ET.Element | None, attribute: str, path: Path, where: str) ->
     text = None if element is None else element.get(attribute)
     if text is None:
         return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise SspError(f"{path}: {where}: {attribute} {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise SspError(f"{path}: {where}: {attribute} {text!r} is not finite")
-    return value
+    return finite_number(text, lambda why: SspError(f"{path}: {where}: {attribute} {text!r} {why}"))
 
 
 def read_ssp(path: Path) -> System:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import RaybotError
+from ..errors import RaybotError, finite_number
 
 DISTRIBUTIONS = ("uniform", "loguniform")
 
@@ -34,13 +34,7 @@ def _split(option: str, text: str) -> tuple[str, str]:
 
 
 def _number(option: str, text: str, word: str) -> float:
-    try:
-        value = float(word)
-    except ValueError:
-        raise DesignError(f"{option} '{text}': '{word}' is not a number") from None
-    if not math.isfinite(value):
-        raise DesignError(f"{option} '{text}': '{word}' is not finite")
-    return value
+    return finite_number(word, lambda why: DesignError(f"{option} '{text}': '{word}' {why}"))
 
 
 def scalar(word: str) -> Any:
