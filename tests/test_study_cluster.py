@@ -15,7 +15,9 @@ import pytest
 from raybot_fmu.cli import main
 from raybot_fmu.study.table import read_table
 
-STUDY = ["study", "raybot_tail", "--set", "frequency=1.5,2,2.5,3", "--set", "duration=0.5", "--set", "window=0.25",
+# 8 s swims: long enough (about a second each with the steps from the trace cache) that a worker can be killed
+# while runs are still in flight; 0.5 s swims finished all four before the test saw the table's first row
+STUDY = ["study", "raybot_tail", "--set", "frequency=1.5,2,2.5,3", "--set", "duration=8", "--set", "window=4",
          "--set", "step_size=0.0025", "--no-progress"]
 TIMING = {"wall_time_s"}  # the only columns that differ between two executions of the same runs
 
