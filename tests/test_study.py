@@ -112,9 +112,14 @@ def test_a_failing_run_is_a_row_with_its_error_and_the_others_complete_with_thei
     assert kept["time"][-1] == pytest.approx(SWIM["duration"]) and kept["r"].shape == (kept["time"].size, 3, 3)
 
 
-def _study(out: Path, *extra) -> list[str]:
+# the killed study's swims: long enough (about a second each with the steps from the trace cache) that the kill
+# lands while runs are still to do; with 0.5 s swims the whole study could end between two polls of the table
+KILLED_SWIM_ARGS = ["--set=duration=8", "--set=window=4", "--set=step_size=0.0025"]
+
+
+def _study(out: Path) -> list[str]:
     return [sys.executable, "-m", "raybot_fmu.cli", "study", "raybot_tail", "--set", "frequency=1.5,2,2.5,3",
-            *SWIM_ARGS, "--workers", "1", "--no-progress", "--out", str(out), *extra]
+            *KILLED_SWIM_ARGS, "--workers", "1", "--no-progress", "--out", str(out)]
 
 
 def test_a_killed_study_resumes_and_runs_only_the_missing_runs(tmp_path):
