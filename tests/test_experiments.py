@@ -19,7 +19,9 @@ def test_beat_frequency_of_a_sine():
 @pytest.fixture(scope="module")
 def sweep():
     # coarse Fig. 10 grid; 12 s swims at dt = 2.5 ms (the paper-grade run: orchestration/validation_tables.py fig10)
-    rows = sweep_tailbeat("raybot_tail", [0.5, 1.0, 1.5, 2.0, 3.0], duration=12.0, window=3.0, dt=2.5e-3, jobs=2)
+    rows, failed = sweep_tailbeat("raybot_tail", [0.5, 1.0, 1.5, 2.0, 3.0], duration=12.0, window=3.0, dt=2.5e-3,
+                                  jobs=2)
+    assert not failed
     return {row["frequency_hz"]: row for row in rows}
 
 
@@ -58,7 +60,8 @@ def test_glide_speed_falls_as_the_glide_angle_rises():
     # centred ballast: the disc glides steeply (59 deg, 0.19 m/s, steady over 20-24 s); 4 cm forward the travelling
     # centre of pressure trims it at a small attack angle: a shallow, faster glide (16 deg, 0.31 m/s). With the
     # Munk moment counted once no trim exists from ~6 cm on: the ray pitches over (docs/validation.md).
-    rows = sweep_glide("raybot_full", [0.0, 0.04], duration=20.0, window=3.0, dt=5e-3, jobs=2)
+    rows, failed = sweep_glide("raybot_full", [0.0, 0.04], duration=20.0, window=3.0, dt=5e-3, jobs=2)
+    assert not failed
     steep, shallow = rows
     assert steep["steady"] and abs(steep["pitch_deg"]) < 2.0
     assert steep["glide_angle_deg"] > shallow["glide_angle_deg"] + 30.0
@@ -67,7 +70,9 @@ def test_glide_speed_falls_as_the_glide_angle_rises():
 
 
 def test_tail_bias_turns_the_ray():
-    straight, turn = run_maneuvers("raybot_full", duration=4.0, dt=2.5e-3, names=("straight", "turn"), jobs=2)
+    (straight, turn), failed = run_maneuvers("raybot_full", duration=4.0, dt=2.5e-3, names=("straight", "turn"),
+                                             jobs=2)
+    assert not failed
     yaw_change = lambda res: res["rpy"][-1, 2] - res["rpy"][int(0.3 * len(res["rpy"])), 2]
     assert abs(yaw_change(turn) - yaw_change(straight)) > 2.0  # degrees: the bias step turns it
 

@@ -1,5 +1,6 @@
-"""The study runner: its design (grid, sample), dotted-key overrides, failed runs as rows, resuming a killed study,
-the plot of a table. Runs are 0.5 s swims of raybot_tail at dt = 2.5 ms."""
+"""The study runner: its design (grid, sample), dotted-key overrides, failed runs as rows (and in the experiment
+commands), resuming a killed study from its part files, rows of other sources run again, the plot of a table. Runs
+are 0.5 s swims of raybot_tail at dt = 2.5 ms."""
 
 import math
 import os
@@ -16,8 +17,8 @@ import pytest
 from raybot_fmu.cli import main
 from raybot_fmu.experiments.tailbeat import steady_swim
 from raybot_fmu.study.design import DesignError, parse_sample, parse_set, runs
-from raybot_fmu.study.engine import Run, connect, run_study
-from raybot_fmu.study.table import read_table
+from raybot_fmu.study.engine import Run, connect, package_digest, run_study
+from raybot_fmu.study.table import has_table, parts_folder, read_table, write_table
 from raybot_fmu.vehicle.overrides import OverrideError, check_keys, read_document, spec_of
 
 SWIM = dict(duration=0.5, window=0.25, step_size=2.5e-3)
@@ -105,6 +106,7 @@ def test_a_failing_run_is_a_row_with_its_error_and_the_others_complete_with_thei
     assert all(math.isfinite(r[m]) for r in (ok, soft) for m in ("tail_amplitude_m", "cruise_speed_m_s"))
     assert ok["tail_amplitude_m"] != soft["tail_amplitude_m"]  # the stiffness reached the physics
     table = read_table(tmp_path / "study.parquet")
+    assert not parts_folder(tmp_path / "study.parquet").exists()  # compacted into the one table
     assert [r["run_id"] for r in table] == [r.run_id for r in study]
     assert table[1]["error"] == bad["error"] and table[1]["cruise_speed_m_s"] is None
     assert table[1]["trajectory"] is None and set(result.trajectories) == {ok["run_id"], soft["run_id"]}
@@ -130,21 +132,56 @@ def test_a_killed_study_resumes_and_runs_only_the_missing_runs(tmp_path):
                              stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": str(scratch)})
     try:
         deadline = time.monotonic() + 600
-        while not table.is_file() and first.poll() is None and time.monotonic() < deadline:
+        while not has_table(table) and first.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
     finally:
         os.killpg(first.pid, signal.SIGKILL)  # the study, its local cluster and its workers
         first.wait()
+    parts = sorted(parts_folder(table).glob("*.parquet"))
+    assert not table.is_file() and 1 <= len(parts) < 4  # killed before the compaction: one part per finished run
     before = read_table(table)
-    assert 1 <= len(before) < 4 and all(r["status"] == "ok" for r in before)
+    assert len(before) == len(parts) and all(r["status"] == "ok" for r in before)
+    assert main(["plot", str(tmp_path), "--x", "frequency", "--y", "cruise_speed_m_s", "--out", str(tmp_path)]) == 0
     second = subprocess.run(_study(tmp_path), capture_output=True, text=True, timeout=900)
     assert second.returncode == 0, second.stderr
     assert f"4 swim runs on an embedded local cluster: {len(before)} already in {table}, ran {4 - len(before)}" \
         in second.stdout
     after = read_table(table)
+    assert not parts_folder(table).exists()
     assert sorted(r["frequency"] for r in after) == [1.5, 2, 2.5, 3] and all(r["status"] == "ok" for r in after)
     kept = {r["run_id"]: r for r in after}
     assert all(kept[r["run_id"]] == r for r in before)  # the same rows (wall times too): not run again
+
+
+def test_a_row_made_by_other_package_sources_is_run_again_and_replaced(tmp_path):
+    document = read_document("raybot_tail")
+    study = [Run(steady_swim, document, settings={**SWIM, "frequency": f, "amplitude": None}) for f in (1.5, 2.0)]
+    table = tmp_path / "study.parquet"
+    with connect(workers=1) as client:
+        first = run_study(study, client, table)
+        assert [r["package_digest"] for r in first.rows] == [package_digest()] * 2
+        old = [{**first.rows[0], "package_digest": "0123456789abcdef", "cruise_speed_m_s": -1.0}, first.rows[1]]
+        write_table(old, table)
+        second = run_study(study, client, table)
+    assert (second.skipped, second.executed, second.stale) == (1, 1, 1)
+    rows = read_table(table)
+    assert len(rows) == 2 and rows[1] == first.rows[1]  # the row of these sources kept as it was
+    assert rows[0]["package_digest"] == package_digest()
+    assert rows[0]["cruise_speed_m_s"] == pytest.approx(first.rows[0]["cruise_speed_m_s"], rel=1e-12)
+
+
+def test_an_experiment_command_makes_its_figure_from_the_runs_that_succeeded_and_exits_1_naming_the_failed(
+        tmp_path, capsys):
+    # a ballast 2e9 m forward: refused by the vehicle file's bound on any number, in its run only
+    status = main(["glide", "raybot_full", "--ballast-x", "0,2e9", "--stop-time", "1", "--window", "0.5",
+                   "--step-size", "0.005", "--jobs", "1", "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert status == 1
+    assert "raybot-fmu: failed: ballast_x=2000000000.0: VehicleFileError:" in err and "[payload 'ballast']" in err
+    assert "1 of 2 glides failed" in err
+    lines = (tmp_path / "glide.csv").read_text().splitlines()
+    assert len(lines) == 2 and lines[1].startswith("0,")  # the header and the centred ballast's glide
+    assert (tmp_path / "glide.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_plot_draws_a_metric_against_an_input_and_names_an_unknown_column(tmp_path, capsys):

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from raybot_fmu.cli import main
-from raybot_fmu.study.table import read_table
+from raybot_fmu.study.table import has_table, read_table
 
 # 8 s swims: long enough (about a second each with the steps from the trace cache) that a worker can be killed
 # while runs are still in flight; 0.5 s swims finished all four before the test saw the table's first row
@@ -118,7 +118,7 @@ def test_killing_a_worker_in_the_middle_of_a_study_loses_no_run(cluster, embedde
                              start_new_session=True)
     try:
         deadline = time.monotonic() + 600
-        while not table.is_file() and study.poll() is None and time.monotonic() < deadline:
+        while not has_table(table) and study.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
         assert study.poll() is None, "the study ended before a worker could be killed"
         assert len(read_table(table)) < 4

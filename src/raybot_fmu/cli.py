@@ -397,18 +397,30 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _failed(failed: list[tuple[str, str]], total: int, what: str) -> int:
+    """An experiment's exit status: 1 when runs failed (each named with its error on stderr; the figures were made
+    from the others), else 0."""
+    for name, error in failed:
+        print(f"raybot-fmu: failed: {name}: {error}", file=sys.stderr)
+    if failed:
+        print(f"raybot-fmu: {len(failed)} of {total} {what} failed: their points are missing from the outputs",
+              file=sys.stderr)
+    return 1 if failed else 0
+
+
 def _sweep(args) -> int:
     """Seed Fig. 10: tailbeat frequency sweep -> DIR/tailbeat_sweep.csv and .png."""
     from .experiments.runner import format_rows
     from .experiments.tailbeat import COLUMNS, sweep_tailbeat, write_sweep
 
     _check_window(args)
-    rows = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.stop_time, args.window, args.step_size,
-                          args.jobs, args.scheduler, progress=args.progress)
-    csv, png = write_sweep(rows, args.out, args.vehicle)
-    print(format_rows(rows, COLUMNS))
-    print(f"wrote {csv} and {png}")
-    return 0
+    rows, failed = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.stop_time, args.window,
+                                  args.step_size, args.jobs, args.scheduler, progress=args.progress)
+    if rows:
+        csv, png = write_sweep(rows, args.out, args.vehicle, [name for name, _ in failed])
+        print(format_rows(rows, COLUMNS))
+        print(f"wrote {csv} and {png}")
+    return _failed(failed, len(rows) + len(failed), "swims")
 
 
 def _glide(args) -> int:
@@ -417,12 +429,13 @@ def _glide(args) -> int:
     from .experiments.runner import format_rows
 
     _check_window(args)
-    rows = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.stop_time, args.window,
-                       args.step_size, args.jobs, args.scheduler, progress=args.progress)
-    csv, png = write_glide(rows, args.out, args.vehicle)
-    print(format_rows(rows, COLUMNS))
-    print(f"wrote {csv} and {png}")
-    return 0
+    rows, failed = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.stop_time,
+                               args.window, args.step_size, args.jobs, args.scheduler, progress=args.progress)
+    if rows:
+        csv, png = write_glide(rows, args.out, args.vehicle, [name for name, _ in failed])
+        print(format_rows(rows, COLUMNS))
+        print(f"wrote {csv} and {png}")
+    return _failed(failed, len(rows) + len(failed), "glides")
 
 
 def _maneuvers(args) -> int:
@@ -433,11 +446,11 @@ def _maneuvers(args) -> int:
     unknown = [n for n in args.names if n not in MANEUVERS]
     if unknown:
         raise RaybotError(f"--names: unknown manoeuvre '{unknown[0]}' (known: {', '.join(MANEUVERS)})")
-    results = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs, args.scheduler,
-                            progress=args.progress)
+    results, failed = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs,
+                                    args.scheduler, progress=args.progress)
     for path in write_maneuvers(results, args.out):
         print(f"wrote {path}")
-    return 0
+    return _failed(failed, len(results) + len(failed), "manoeuvres")
 
 
 DESCRIPTION = ("Simulate biomimetic underwater vehicles (the electric-ray robot RayBot: rigid bodies, impulse-based "

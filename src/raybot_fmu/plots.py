@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import matplotlib
 
@@ -11,9 +12,10 @@ import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 import numpy as np  # noqa: E402
 
 
-def _save(fig, title: str, path: Path) -> Path:
-    """Title the figure, lay it out, write it to path and release it."""
-    fig.suptitle(title)
+def _save(fig, title: str, path: Path, missing: Sequence[str] = ()) -> Path:
+    """Title the figure (and name the `missing` points: runs that failed), lay it out, write it to path and release
+    it."""
+    fig.suptitle(title + (f"\nmissing (the run failed): {'; '.join(missing)}" if missing else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -42,8 +44,9 @@ def plot_run(out: dict, model, path: Path) -> Path:
     return _save(fig, title, path)
 
 
-def plot_tailbeat_sweep(table: np.ndarray, path: Path, vehicle: str) -> Path:
-    """Seed Fig. 10: tail amplitude vs frequency (top) and cruising speed vs frequency (bottom)."""
+def plot_tailbeat_sweep(table: np.ndarray, path: Path, vehicle: str, missing: Sequence[str] = ()) -> Path:
+    """Seed Fig. 10: tail amplitude vs frequency (top) and cruising speed vs frequency (bottom); the `missing`
+    frequencies named in the title."""
     f, amplitude, speed, strouhal = table.T
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
     top.plot(f, amplitude * 100, "o-", color="tab:blue", label="simulation")
@@ -56,11 +59,12 @@ def plot_tailbeat_sweep(table: np.ndarray, path: Path, vehicle: str) -> Path:
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize="small")
-    return _save(fig, f"{vehicle}: tailbeat sweep (seed Fig. 10)", path)
+    return _save(fig, f"{vehicle}: tailbeat sweep (seed Fig. 10)", path, missing)
 
 
-def plot_glide(table: np.ndarray, path: Path, vehicle: str) -> Path:
-    """Seed Fig. 5C: speed along the glide path vs glide angle, one point per ballast trim (hollow: not steady)."""
+def plot_glide(table: np.ndarray, path: Path, vehicle: str, missing: Sequence[str] = ()) -> Path:
+    """Seed Fig. 5C: speed along the glide path vs glide angle, one point per ballast trim (hollow: not steady); the
+    `missing` trims named in the title."""
     x_b, gamma, speed, pitch, steady = table.T
     steady = steady > 0
     order = np.argsort(gamma[steady])
@@ -75,7 +79,7 @@ def plot_glide(table: np.ndarray, path: Path, vehicle: str) -> Path:
     ax.set_xlabel("glide angle below horizontal [deg]")
     ax.set_ylabel("speed along the glide path [cm/s]")
     ax.grid(alpha=0.3)
-    return _save(fig, f"{vehicle}, ballasted: passive glides (seed Fig. 5C)", path)
+    return _save(fig, f"{vehicle}, ballasted: passive glides (seed Fig. 5C)", path, missing)
 
 
 def plot_maneuver(res: dict, path: Path, vehicle: str) -> Path:

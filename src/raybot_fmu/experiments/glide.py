@@ -58,18 +58,21 @@ def glide(spec, ballast_x: float = 0.0, ballast_mass: float = 0.6, depth: float 
 
 def sweep_glide(vehicle, positions, ballast_mass: float = 0.6, depth: float = 3.0, duration: float = 10.0,
                 window: float = 3.0, dt: float | None = None, jobs: int | None = None,
-                scheduler: str | None = None, progress: bool | None = None) -> list[dict]:
-    """One passive glide per ballast position, a study on Dask (`jobs` local workers, or the `scheduler`'s)."""
+                scheduler: str | None = None, progress: bool | None = None) -> tuple[list[dict], list[tuple[str, str]]]:
+    """One passive glide per ballast position, a study on Dask (`jobs` local workers, or the `scheduler`'s).
+    Returns (the rows of the glides that succeeded, (name, error) of each failed
+    glide, named by its ballast position)."""
     document = read_document(vehicle)
     runs = [Run(glide, document, settings=dict(ballast_x=float(x), ballast_mass=ballast_mass, depth=depth,
                                                duration=duration, window=window, step_size=dt)) for x in positions]
-    rows = run_local(runs, jobs, scheduler, "glide sweep", show_progress=progress).rows
-    return [{c: row[c] for c in COLUMNS} for row in rows]
+    result = run_local(runs, jobs, scheduler, "glide sweep", show_progress=progress)
+    return [{c: row[c] for c in COLUMNS} for row in result.succeeded], result.failures(("ballast_x",))
 
 
-def write_glide(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:
-    """DIR/glide.csv and DIR/glide.png (speed along the path vs glide angle, seed Fig. 5C)."""
+def write_glide(rows: list[dict], out_dir: Path, vehicle: str, missing=()) -> tuple[Path, Path]:
+    """DIR/glide.csv and DIR/glide.png (speed along the path vs glide angle, seed Fig. 5C; the `missing` points
+    named)."""
     from ..plots import plot_glide
 
     csv = out_dir / "glide.csv"
-    return csv, plot_glide(write_rows(rows, COLUMNS, csv), out_dir / "glide.png", vehicle)
+    return csv, plot_glide(write_rows(rows, COLUMNS, csv), out_dir / "glide.png", vehicle, missing)

@@ -71,13 +71,14 @@ def maneuver(spec, name: str = "straight", duration: float = 15.0, step_size: fl
 
 def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None,
                   scheduler: str | None = None, progress: bool | None = None):
-    """One run per manoeuvre, on `vehicle` or (None) on each manoeuvre's own vehicle, VEHICLES: a study on Dask."""
+    """One run per manoeuvre, on `vehicle` or (None) on each manoeuvre's own vehicle, VEHICLES: a study on Dask.
+    Returns (the trajectories of the manoeuvres that succeeded, (name, error) of each failed one)."""
     documents = {v: read_document(v) for v in {VEHICLES[n] if vehicle is None else vehicle for n in names}}
     runs = [Run(maneuver, documents[VEHICLES[n] if vehicle is None else vehicle],
                 settings=dict(name=n, duration=duration, step_size=dt)) for n in names]
     result = run_local(runs, jobs, scheduler, "manoeuvres", keep_trajectories=True, show_progress=progress)
     return [{"name": n, "vehicle": str(VEHICLES[n] if vehicle is None else vehicle), **result.trajectories[run.run_id]}
-            for n, run in zip(names, runs)]
+            for n, run in zip(names, runs) if run.run_id in result.trajectories], result.failures(("name",))
 
 
 def write_maneuvers(results, out_dir: Path) -> list[Path]:

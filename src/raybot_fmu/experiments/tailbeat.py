@@ -104,19 +104,20 @@ def steady_swim(spec, frequency: float | None = None, amplitude: float | None = 
 
 def sweep_tailbeat(vehicle, frequencies, amplitude: float | None = None, duration: float = 12.0,
                    window: float = 4.0, dt: float | None = None, jobs: int | None = None,
-                   scheduler: str | None = None, progress: bool | None = None) -> list[dict]:
+                   scheduler: str | None = None, progress: bool | None = None) -> tuple[list[dict], list[tuple[str, str]]]:
     """One steady swim per frequency, a study on Dask (`jobs` local workers, or the `scheduler`'s cluster);
-    amplitude default: the vehicle's commanded one."""
+    amplitude default: the vehicle's commanded one. Returns (the rows of the swims that succeeded, (name, error) of
+    each failed swim, named by its frequency)."""
     document = read_document(vehicle)
     runs = [Run(steady_swim, document, settings=dict(frequency=float(f), amplitude=amplitude, duration=duration,
                                                      window=window, step_size=dt)) for f in frequencies]
-    rows = run_local(runs, jobs, scheduler, "tailbeat sweep", show_progress=progress).rows
-    return [{c: row[c] for c in COLUMNS} for row in rows]
+    result = run_local(runs, jobs, scheduler, "tailbeat sweep", show_progress=progress)
+    return [{c: row[c] for c in COLUMNS} for row in result.succeeded], result.failures(("frequency",))
 
 
-def write_sweep(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:
-    """DIR/tailbeat_sweep.csv and DIR/tailbeat_sweep.png (the two panels of Fig. 10)."""
+def write_sweep(rows: list[dict], out_dir: Path, vehicle: str, missing=()) -> tuple[Path, Path]:
+    """DIR/tailbeat_sweep.csv and DIR/tailbeat_sweep.png (the two panels of Fig. 10; the `missing` points named)."""
     from ..plots import plot_tailbeat_sweep
 
     csv = out_dir / "tailbeat_sweep.csv"
-    return csv, plot_tailbeat_sweep(write_rows(rows, COLUMNS, csv), out_dir / "tailbeat_sweep.png", vehicle)
+    return csv, plot_tailbeat_sweep(write_rows(rows, COLUMNS, csv), out_dir / "tailbeat_sweep.png", vehicle, missing)

@@ -2,7 +2,8 @@
 
 Writes DIR/study.parquet (DIR/study.csv with --csv; DIR/trajectories/<run_id>.npz with
 --keep-trajectories), prints the varied inputs and the chosen metrics of every run, and exits 1 when a
-run failed (its row holds the error). Runs already in DIR/study.parquet with status ok are not run again.
+run failed (its row holds the error). Runs already in DIR/study.parquet (or its part files) with status ok, made
+by the same package sources, are not run again.
 """
 
 from __future__ import annotations
@@ -90,14 +91,15 @@ def run(args) -> int:
     varied = [k for k in points[0] if len({repr(p[k]) for p in points}) > 1] or list(points[0])
     metrics = args.metric or list(kind.metrics)
     print(f"{document.name}: {len(runs)} {args.kind} runs on {where}: {result.skipped} already in {table}, "
-          f"ran {result.executed}")
+          f"ran {result.executed}" + (f" ({result.stale} of them again: their rows were made by other package "
+                                      "sources)" if result.stale else ""))
     header = varied + metrics + ["status"]
     width = [max(len(c), 10) for c in header]
     print("  ".join(c.rjust(w) for c, w in zip(header, width)))
     for row in result.rows:
         print("  ".join(_cell(row.get(c)).rjust(w) for c, w in zip(header, width)))
-    failed = [row for row in result.rows if row["status"] != "ok"]
-    for row in failed:
-        print(f"failed: {', '.join(f'{k}={row[k]}' for k in varied)}: {row['error']}")
+    failed = result.failures(varied)
+    for name, error in failed:
+        print(f"failed: {name}: {error}")
     print(f"wrote {table}" + (f" and {table.with_suffix('.csv')}" if args.csv else ""))
     return 1 if failed else 0

@@ -5,8 +5,10 @@ vehicle of a `VehicleDocument` (the file's content, shipped with the run) with d
 Workers need only this package. `connect` gives a Dask client: to `scheduler` (or the environment's
 RAYBOT_FMU_SCHEDULER), else to a LocalCluster of `workers` single-threaded processes (default: one per
 core). `run_study` maps the runs over it; a run that raises is a row with status "failed" and its error,
-and the study goes on; with a table file, each finished row is written at once, and the runs already in
-it with status "ok" (same run_id: same function, vehicle content and inputs) are not run again.
+and the study goes on; with a table file, each finished row is written at once as a part file (table.py),
+and the runs already in it with status "ok" (same run_id: same function, vehicle content and inputs) and
+the same package digest (the digest of the package's Python sources, `compiled.source_digest`, on the
+worker that made the row) are not run again: a row made by other sources is run again and replaced.
 """
 
 from __future__ import annotations
@@ -26,16 +28,22 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from .. import __version__
+from ..compiled import source_digest
 from ..errors import RaybotError
 from ..vehicle.overrides import VehicleDocument, spec_of
-from .table import read_table, write_table
+from .table import read_table, write_part, write_table
 
 SCHEDULER_ENV = "RAYBOT_FMU_SCHEDULER"
 CONNECT_TIMEOUT = "10s"
 
 
 class StudyError(RaybotError):
-    """A study cannot run (no scheduler at the address, a failed run where a command needs them all)."""
+    """A study cannot run (no scheduler at the address)."""
+
+
+def package_digest() -> str:
+    """The first 16 hex digits of the digest of this package's Python sources: which physics made a row."""
+    return source_digest()[:16]
 
 
 @dataclass(frozen=True)
@@ -74,7 +82,8 @@ def execute(run: Run, keep_trajectory: bool = False) -> tuple[dict, dict | None]
         outcome = {**metrics, "status": "ok", "error": None}
     except Exception as error:  # the run's failure is its row; the study goes on
         outcome = {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0]}
-    outcome.update(wall_time_s=time.perf_counter() - started, package_version=__version__)
+    outcome.update(wall_time_s=time.perf_counter() - started, package_version=__version__,
+                   package_digest=package_digest())
     return run.row(**outcome), trajectory if keep_trajectory else None
 
 
@@ -119,24 +128,36 @@ class StudyResult:
     trajectories: dict[str, dict]  # run_id -> the run's trajectory (runs of this call, when kept)
     skipped: int  # runs found in the table, not run again
     executed: int  # runs executed by this call
+    stale: int = 0  # runs executed again: their ok row in the table was made by another package digest
+
+    @property
+    def succeeded(self) -> list[dict]:
+        """The rows of the runs with status ok, in the order of the runs."""
+        return [row for row in self.rows if row["status"] == "ok"]
+
+    def failures(self, keys) -> list[tuple[str, str]]:
+        """(name, error) of each failed run, named by its inputs `keys`: ('frequency=1.5', 'FloatingPointError: ...')."""
+        return [(", ".join(f"{k}={row[k]}" for k in keys), row["error"]) for row in self.rows if row["status"] != "ok"]
 
 
 def _failure(run: Run, error: BaseException) -> dict:
     """The row of a run whose task Dask could not finish (its worker died too often, ...)."""
     return run.row(status="failed", error=f"{type(error).__name__}: {error}".splitlines()[0], wall_time_s=None,
-                   package_version=__version__)
+                   package_version=__version__, package_digest=package_digest())
 
 
 def run_study(runs: list[Run], client, table: Path | None = None, csv: bool = False,
               keep_trajectories: bool = False, show_progress: bool | None = None, label: str = "study") -> StudyResult:
-    """Every run's row (rows of the table reused); the table rewritten after each finished run."""
+    """Every run's row (rows of the table reused); each finished run's row written as a part of the table at once,
+    the parts compacted into the table at the end."""
     from distributed import as_completed
 
     unique = list({r.run_id: r for r in runs}.values())
     existing = read_table(table) if table is not None else []
     ids = {r.run_id for r in unique}
     kept = [row for row in existing if row.get("run_id") not in ids]  # other studies' rows stay in the table
-    done = {row["run_id"]: row for row in existing if row.get("run_id") in ids and row.get("status") == "ok"}
+    ok = [row for row in existing if row.get("run_id") in ids and row.get("status") == "ok"]
+    done = {row["run_id"]: row for row in ok if row.get("package_digest") == package_digest()}
     todo = [r for r in unique if r.run_id not in done]
     show = sys.stdout.isatty() if show_progress is None else show_progress
     started = time.perf_counter()
@@ -158,12 +179,15 @@ def run_study(runs: list[Run], client, table: Path | None = None, csv: bool = Fa
                     row["trajectory"] = str(_save_trajectory(table, run.run_id, trajectory).relative_to(table.parent))
             done[run.run_id] = row
             if table is not None:
-                write_table(kept + [done[r.run_id] for r in unique if r.run_id in done], table, csv)
+                write_part(row, table)
             if show:
                 progress(k, len(todo), started, label)
     finally:
         client.cancel(list(futures))
-    return StudyResult([done[r.run_id] for r in runs], trajectories, len(unique) - len(todo), len(todo))
+    if table is not None:
+        write_table(kept + [done[r.run_id] for r in unique], table, csv)
+    return StudyResult([done[r.run_id] for r in runs], trajectories, len(unique) - len(todo), len(todo),
+                       len(ok) - (len(unique) - len(todo)))
 
 
 def _save_trajectory(table: Path, run_id: str, trajectory: dict) -> Path:
@@ -192,13 +216,7 @@ def run_points(function: Callable, points: list, jobs: int | None = None, label:
 
 def run_local(runs: list[Run], workers: int | None = None, scheduler: str | None = None, label: str = "study",
               keep_trajectories: bool = False, show_progress: bool | None = None) -> StudyResult:
-    """run_study on a client of its own (embedded unless a scheduler is given); refuses a failed run (for the
-    commands whose outputs need every run: the seed's figures)."""
+    """run_study without a table on a client of its own (embedded unless a scheduler is given): for the commands
+    that make the seed's figures from the runs that succeed."""
     with connect(scheduler, workers or min(len(runs), os.cpu_count() or 1)) as client:
-        result = run_study(runs, client, keep_trajectories=keep_trajectories, show_progress=show_progress,
-                           label=label)
-    failed = [row for row in result.rows if row["status"] != "ok"]
-    if failed:
-        inputs = ", ".join(f"{k}={v}" for k, v in runs[result.rows.index(failed[0])].inputs.items())
-        raise StudyError(f"{label}: {len(failed)} of {len(runs)} runs failed; the first ({inputs}): {failed[0]['error']}")
-    return result
+        return run_study(runs, client, keep_trajectories=keep_trajectories, show_progress=show_progress, label=label)

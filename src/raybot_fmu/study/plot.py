@@ -1,6 +1,7 @@
 """`raybot-fmu plot STUDY --x KEY --y METRIC [--hue KEY]`: a metric against an input, from a study's table.
 
-STUDY is a study's Parquet table or the folder holding its study.parquet. The runs with status ok are
+STUDY is a study's Parquet table or the folder holding its study.parquet (with the part files of a study that
+was interrupted: their rows too). The runs with status ok are
 drawn, sorted by x, one line per value of the hue key; writes DIR/plot_<y>_vs_<x>[_by_<hue>].png.
 """
 
@@ -12,7 +13,7 @@ from pathlib import Path
 from ..errors import RaybotError
 from ..tables import did_you_mean
 from .command import TABLE
-from .table import columns, read_table
+from .table import columns, has_table, read_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,7 +55,7 @@ def plot_study(rows: list[dict], x: str, y: str, hue: str | None, path: Path, ti
 
 def run(args) -> int:
     table = args.study / TABLE if args.study.is_dir() else args.study
-    if not table.is_file():
+    if not has_table(table):
         raise RaybotError(f"{table}: no such study table")
     if args.out.exists() and not args.out.is_dir():
         raise RaybotError(f"--out '{args.out}' exists and is not a folder")
