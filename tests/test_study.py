@@ -137,7 +137,7 @@ def test_a_killed_study_resumes_and_runs_only_the_missing_runs(tmp_path):
     finally:
         os.killpg(first.pid, signal.SIGKILL)  # the study, its local cluster and its workers
         first.wait()
-    parts = sorted(parts_folder(table).glob("*.parquet"))
+    parts = sorted(parts_folder(table).glob("*.json"))
     assert not table.is_file() and 1 <= len(parts) < 4  # killed before the compaction: one part per finished run
     before = read_table(table)
     assert len(before) == len(parts) and all(r["status"] == "ok" for r in before)

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_options import REQUIRED as _REQUIRED, finite as _finite, out, positive as _positive, progress, scheduler, \
+    stop_time, vehicle
 from .errors import RaybotError
 
 
@@ -287,25 +289,6 @@ def _check_steps(stop_time: float, dt: float) -> None:
                           f"more than the bound {MAX_STEPS}")
 
 
-def _finite(text: str) -> float:
-    """A finite number (argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got '{text}'")
-    return value
-
-
-def _positive(text: str) -> float:
-    """A finite number > 0 (argparse type): times, steps, masses."""
-    value = _finite(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got '{text}'")
-    return value
-
-
 def _count(text: str) -> int:
     """An integer >= 1 (argparse type): --jobs."""
     try:
@@ -328,29 +311,6 @@ def _positives(text: str) -> list[float]:
     return _floats(text, _positive)
 
 
-def _out_folder(text: str) -> Path:
-    """An output folder (argparse type): absent (created) or a folder, not a file."""
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"'{text}' exists and is not a folder")
-    return path
-
-
-def _out_folder_or(suffix: str):
-    """argparse type of --out: a folder (as _out_folder), or (deprecated) a file name ending in `suffix`, which
-    must not be a folder and must be in a folder that exists (checked before any run)."""
-    def check(text: str) -> Path:
-        path = Path(text)
-        if path.suffix != suffix:
-            return _out_folder(text)
-        if path.is_dir():
-            raise argparse.ArgumentTypeError(f"'{text}' is a folder, not a file name")
-        if not path.parent.is_dir():
-            raise argparse.ArgumentTypeError(f"the folder '{path.parent}' of '{text}' does not exist")
-        return path
-    return check
-
-
 def _out_file(args, name: str) -> Path:
     """The file a command writes: DIR/<name> of --out DIR (created), or the deprecated --out FILE as given."""
     if args.out.suffix == Path(name).suffix:
@@ -361,18 +321,6 @@ def _out_file(args, name: str) -> Path:
 
 def _note(text: str) -> None:
     print(f"raybot-fmu: note: {text}", file=sys.stderr)
-
-
-class _Deprecated(argparse.Action):
-    """An old spelling of an option: stores its value into the new option's `dest`; main() prints a note."""
-
-    def __init__(self, option_strings, dest, instead: str, **kwargs):
-        super().__init__(option_strings, dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kwargs)
-        self.instead = instead
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, values)
-        namespace.notes = [*getattr(namespace, "notes", []), f"{option_string} is deprecated: {self.instead}"]
 
 
 def _in_file(text: str) -> Path:
@@ -472,9 +420,6 @@ typical workflow:
   raybot-fmu sweep tailbeat raybot_tail --freqs 1,2,3  # seed Fig. 10: out/tailbeat_sweep.csv, .png
 """
 
-_REQUIRED = object()  # the vehicle_default of a command whose vehicle must be given
-
-
 def _settle(args) -> None:
     """After parsing: the deprecated `--vehicle V` (and cil's old order CONTROLLER --vehicle V) into the
     positional vehicle, the vehicle's default, cil's controller file, the progress default (stdout is a terminal).
@@ -517,33 +462,6 @@ def build_parser() -> argparse.ArgumentParser:
                             help=f"which build of {what}: native (C, self-contained; the default where a C compiler "
                                  f"is found) or pythonfmu (the reference build, needs this Python); "
                                  f"default here: {default_build()}")
-
-    def vehicle(p, default=_REQUIRED, shown=None, deprecated=True):
-        """The vehicle, positional; `--vehicle V` its deprecated spelling where a command took that before."""
-        if default is _REQUIRED and not deprecated:
-            p.add_argument("vehicle", metavar="VEHICLE", help="a shipped vehicle's name or a vehicle file (.toml)")
-            return
-        p.add_argument("vehicle", nargs="?", default=None, metavar="VEHICLE",
-                       help="a shipped vehicle's name or a vehicle file (.toml)"
-                            + ("" if default is _REQUIRED else f"; default {shown or default}"))
-        p.add_argument("--vehicle", dest="vehicle_option", action=_Deprecated, instead="give the vehicle positionally")
-        p.set_defaults(vehicle_default=default)
-
-    def out(p, writes, legacy=None, default=Path("out")):
-        p.add_argument("--out", type=_out_folder if legacy is None else _out_folder_or(legacy), default=default,
-                       metavar="DIR", help="output folder, created" + (f" (default {default}/)" if default else "")
-                                           + f"; writes {writes}")
-        if legacy is not None:
-            p.set_defaults(out_legacy=legacy)
-
-    def stop_time(p, default, what="simulated time", deprecated=False):
-        p.add_argument("--stop-time", type=_positive, default=default, help=f"{what} [s] (default {default:g})")
-        if deprecated:
-            p.add_argument("--duration", dest="stop_time", type=_positive, action=_Deprecated, instead="use --stop-time")
-
-    def progress(p):
-        p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                       help="a progress bar on stderr (default: when stdout is a terminal)")
 
     run = sub.add_parser("run", help="simulate a vehicle monolithically; summary, CSV and plot")
     vehicle(run, deprecated=False)
@@ -589,9 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
     cil.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: the whole suite)")
     out(cil, "cil_<scenario>.png")
     cil.add_argument("--jobs", type=_count, default=2, help="scenarios run in parallel (default 2)")
-    cil.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                     help="run the scenarios on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else "
-                          "embedded); the plant .ssp and the controller FMU travel with each scenario")
+    scheduler(cil, "the plant .ssp and the controller FMU travel with each scenario")
     builds(cil, "the plant's FMUs")
     cil.set_defaults(handler=_cil)
 
@@ -627,8 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
         stop_time(p, stop, f"simulated time per {name.removesuffix('s')} run", deprecated=True)
         p.add_argument("--step-size", type=_positive, default=2e-3, help="time step [s] (default 0.002)")
         p.add_argument("--jobs", type=_count, default=None, help="workers of the embedded Dask cluster (default: all cores)")
-        p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                       help="run on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else embedded)")
+        scheduler(p)
         progress(p)
         p.set_defaults(handler=handler)
         return p

@@ -13,6 +13,7 @@ import math
 import os
 from pathlib import Path
 
+from ..cli_options import out, progress, scheduler, vehicle
 from ..errors import RaybotError
 from ..tables import did_you_mean
 from ..vehicle.overrides import SECTIONS, check_keys, read_document
@@ -24,7 +25,7 @@ TABLE = "study.parquet"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("vehicle", help="a shipped vehicle's name or a path to a vehicle file (.toml)")
+    vehicle(parser, deprecated=False)
     parser.add_argument("--kind", choices=tuple(KINDS), default="swim",
                         help="what each run does (default swim: a steady swim at a commanded tailbeat, Fig. 10)")
     parser.add_argument("--set", dest="grid", action="append", default=[], metavar="KEY=start:stop:n|a,b,c",
@@ -36,15 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the sample (default 0)")
     parser.add_argument("--metric", action="append", default=None,
                         help="a metric to print (repeatable; default: all of the kind); the table keeps them all")
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    out(parser, f"{TABLE} (and its part files while it runs), study.csv, trajectories/")
     parser.add_argument("--csv", action="store_true", help="also write DIR/study.csv")
     parser.add_argument("--keep-trajectories", action="store_true", help="write DIR/trajectories/<run_id>.npz per run")
-    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                        help=f"a Dask scheduler to run on (default ${SCHEDULER_ENV}, else an embedded local cluster)")
+    scheduler(parser)
     parser.add_argument("--workers", type=int, default=None,
                         help="workers of the embedded cluster (default: one per core)")
-    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                        help="progress bar over the runs (default: only on a terminal)")
+    progress(parser, "a progress bar over the runs")
 
 
 def split_inputs(kind, document, point: dict) -> tuple[dict, dict]:
@@ -69,8 +68,6 @@ def _cell(value) -> str:
 
 
 def run(args) -> int:
-    if args.out.exists() and not args.out.is_dir():
-        raise RaybotError(f"--out '{args.out}' exists and is not a folder")
     if args.workers is not None and args.workers < 1:
         raise RaybotError(f"--workers must be at least 1, got {args.workers}")
     kind = KINDS[args.kind]

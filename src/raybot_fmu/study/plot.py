@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..cli_options import out
 from ..errors import RaybotError
 from ..tables import did_you_mean
 from .command import TABLE
@@ -21,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--x", required=True, help="the input (or column) on the horizontal axis")
     parser.add_argument("--y", required=True, help="the metric (or column) on the vertical axis")
     parser.add_argument("--hue", default=None, help="a column: one line per value")
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    out(parser, "plot_<y>_vs_<x>[_by_<hue>].png")
 
 
 def _safe(name: str) -> str:
@@ -57,8 +58,6 @@ def run(args) -> int:
     table = args.study / TABLE if args.study.is_dir() else args.study
     if not has_table(table):
         raise RaybotError(f"{table}: no such study table")
-    if args.out.exists() and not args.out.is_dir():
-        raise RaybotError(f"--out '{args.out}' exists and is not a folder")
     rows = read_table(table)
     known = columns(rows)
     for option, name in (("--x", args.x), ("--y", args.y), ("--hue", args.hue)):

@@ -3,13 +3,14 @@
 Columns: run_id, kind, vehicle, vehicle_hash, the run's inputs (settings, then vehicle-file keys), its
 metrics, status ("ok" | "failed"), error, wall_time_s, package_version, package_digest (and trajectory,
 the file of its kept trajectory). While a study runs, each finished run is one small part file,
-DIR/<table stem>.parts/<run_id>.parquet (append-only: O(1) work per run); at its end the parts are
-compacted into the one table and removed. Every file is written beside and renamed, so a study that is
+DIR/<table stem>.parts/<run_id>.json, its row as JSON (append-only: O(1) work per run, ~0.2 ms); at its
+end the parts are compacted into the one table and removed. Every file is written beside and renamed, so a study that is
 killed leaves a folder that reads as the table plus its parts (`read_table`) and resumes from them.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -53,10 +54,13 @@ def parts_folder(path: Path) -> Path:
 
 
 def write_part(row: dict, path: Path) -> Path:
-    """One finished run's row as its own part file of the table at path (replacing an earlier part of that run)."""
-    part = parts_folder(path) / f"{row['run_id']}.parquet"
+    """One finished run's row as its own part file (JSON) of the table at path, written beside and renamed
+    (replacing an earlier part of that run)."""
+    part = parts_folder(path) / f"{row['run_id']}.json"
     part.parent.mkdir(parents=True, exist_ok=True)
-    _replace(_arrow([row]), part)
+    partial = part.with_name(f".{part.name}.partial")
+    partial.write_text(json.dumps(row))
+    os.replace(partial, part)
     return part
 
 
@@ -86,12 +90,15 @@ def read_table(path: Path) -> list[dict]:
     """The rows of a study's Parquet table and of its parts not yet compacted (a part replaces the table's row of
     the same run_id; new runs follow, by part file name); none if neither exists."""
     rows = {row.get("run_id"): row for row in (_read(path) if path.is_file() else [])}
-    folder = parts_folder(path)
-    for part in sorted(folder.glob("*.parquet")) if folder.is_dir() else ():
-        rows.update({row.get("run_id"): row for row in _read(part)})
+    for part in sorted(parts_folder(path).glob("*.json")):
+        try:
+            row = json.loads(part.read_text())
+        except (OSError, ValueError) as error:
+            raise RaybotError(f"{part}: not a part of a study table (one run's row as JSON): {error}") from None
+        rows[row.get("run_id")] = row
     return list(rows.values())
 
 
 def has_table(path: Path) -> bool:
     """Whether a study wrote anything at path: its table or a part of it."""
-    return path.is_file() or any(parts_folder(path).glob("*.parquet"))
+    return path.is_file() or any(parts_folder(path).glob("*.json"))

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli_options import out, progress
 from ..errors import RaybotError
 from .browser import headless_client, look, render
 from .recording import read_recording
@@ -84,7 +85,7 @@ def _pixels(text: str) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("results", type=Path, help="a results CSV of run, swim or simulate (or fmpy's simulate_ssp)")
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    out(parser, "<results stem>.mp4 (or .gif, .png)")
     parser.add_argument("--format", choices=FORMATS, default="mp4",
                         help="mp4 (default), gif, or png: one still of the last sample")
     parser.add_argument("--vehicle", default=None,
@@ -94,8 +95,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per movie second (default 1)")
     parser.add_argument("--width", type=_pixels, default=960, help="frame width [px] (default 960)")
     parser.add_argument("--height", type=_pixels, default=720, help="frame height [px] (default 720)")
-    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                        help="frame counter (default: when stdout is a terminal)")
+    progress(parser, "a frame counter")
 
 
 def run(args) -> int:
