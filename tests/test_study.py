@@ -184,6 +184,34 @@ def test_an_experiment_command_makes_its_figure_from_the_runs_that_succeeded_and
     assert (tmp_path / "glide.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_an_ssv_key_reaches_the_fmus_of_the_co_simulation(tmp_path, capsys):
+    # raybot_tail's controller commands 1.5 Hz; its FMU's max_frequency saturates the commanded frequency, so the
+    # tail beats at min(1.5 Hz, max_frequency): measured from the tail's lateral swing, 1.006 and 1.515 Hz
+    assert main(["study", "raybot_tail", "--kind", "cosim", "--set", "duration=4", "--set",
+                 "ssv:controller.max_frequency=1,5", "--workers", "2", "--out", str(tmp_path)]) == 0
+    assert "2 cosim runs" in capsys.readouterr().out
+    slow, free = read_table(tmp_path / "study.parquet")
+    assert (slow["ssv:controller.max_frequency"], free["ssv:controller.max_frequency"]) == (1, 5)
+    assert slow["frequency_hz"] == pytest.approx(1.0, rel=0.02) and free["frequency_hz"] == pytest.approx(1.5, rel=0.02)
+    assert slow["status"] == free["status"] == "ok" and slow["plant_hash"] == free["plant_hash"]
+
+
+def test_ssv_keys_are_refused_in_one_line_where_they_name_nothing_or_cannot_apply(tmp_path, capsys):
+    cases = ((["--kind", "cosim", "--set", "ssv:controller.max_frequncy=1"],
+              "'ssv:controller.max_frequncy': not a parameter of the FMUs of raybot_tail.ssp"),
+             (["--kind", "cosim", "--set", "ssv:controller.max_frequency=fast"], "the value 'fast' is not a number"),
+             (["--set", "ssv:controller.max_frequency=1"], "only --kind cosim co-simulates"),
+             (["--kind", "cosim", "--set", "tail_root.stiffness=1"], "vary their parameters as ssv:ELEMENT.VARIABLE"))
+    for args, message in cases:
+        assert main(["study", "raybot_tail", *args, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, err
+    assert main(["study", "raybot_tail", "--kind", "cosim", "--set", "ssv:controller.max_frequncy=1", "--out",
+                 str(tmp_path)]) == 2
+    assert "did you mean 'controller.max_frequency'" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
 def test_plot_draws_a_metric_against_an_input_and_names_an_unknown_column(tmp_path, capsys):
     rows = [{"run_id": str(i), "vehicle": "v", "frequency": f, "k": k, "strouhal": f * k, "status": "ok"}
             for i, (f, k) in enumerate([(1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (2.0, 2.0)])]

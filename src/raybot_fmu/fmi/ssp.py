@@ -95,21 +95,28 @@ def derive_connections(elements: Sequence[Element]) -> tuple[Connection, ...]:
     return tuple(connections)
 
 
-def _parameter_set(parent: ET.Element, name: str, parameters: Sequence[tuple[str, Port]]) -> ET.Element:
+def _parameter_set(parent: ET.Element, name: str, parameters: Sequence[tuple[str, float, str | None]]) -> ET.Element:
+    """ssv:ParameterSet of (name, value, unit or None) Reals under parent."""
     ps = _sub(parent, "ssv:ParameterSet", version="1.0", name=name)
     values = _sub(ps, "ssv:Parameters")
-    for label, p in parameters:
-        _sub(_sub(values, "ssv:Parameter", name=label), "ssv:Real", value=_number(p.start), unit=p.unit)
+    for label, value, unit in parameters:
+        _sub(_sub(values, "ssv:Parameter", name=label), "ssv:Real", value=_number(value), unit=unit)
     return ps
+
+
+def parameter_set_xml(name: str, parameters: Sequence[tuple[str, float, str | None]]) -> bytes:
+    """An .ssv document of (name, value, unit or None) Reals: hierarchical names `element.variable` for a user
+    parameter set applied after an .ssp's own."""
+    root = ET.Element("root")
+    ps = _parameter_set(root, name, parameters)
+    ET.indent(ps)
+    return ET.tostring(ps, encoding="UTF-8", xml_declaration=True)
 
 
 def ssv_xml(name: str, elements: Sequence[Element]) -> bytes:
     """The parameter set: every parameter port as `element.port` with its start value and unit."""
-    root = ET.Element("root")
-    ps = _parameter_set(root, name, [(f"{e.name}.{p.name}", p) for e in elements for p in e.ports
-                                     if p.causality == "parameter"])
-    ET.indent(ps)
-    return ET.tostring(ps, encoding="UTF-8", xml_declaration=True)
+    return parameter_set_xml(name, [(f"{e.name}.{p.name}", p.start, p.unit) for e in elements for p in e.ports
+                                    if p.causality == "parameter"])
 
 
 def ssd_xml(name: str, elements: Sequence[Element], connections: Sequence[Connection], parameter_file: str,
@@ -128,7 +135,7 @@ def ssd_xml(name: str, elements: Sequence[Element], connections: Sequence[Connec
             if p.causality == "input" and (e.name, p.name) not in fed:
                 continue  # see the module docstring: an unconnected input is no connector
             _sub(_sub(connectors, "ssd:Connector", name=p.name, kind=p.causality), "ssc:Real", unit=p.unit)
-        parameters = [(p.name, p) for p in e.ports if p.causality == "parameter"]
+        parameters = [(p.name, p.start, p.unit) for p in e.ports if p.causality == "parameter"]
         if parameters:
             inline = _sub(_sub(component, "ssd:ParameterBindings"), "ssd:ParameterBinding", type=SSV_TYPE)
             _parameter_set(_sub(inline, "ssd:ParameterValues"), e.name, parameters)

@@ -1,7 +1,9 @@
 """Running a study's runs on Dask: an embedded local cluster, or a scheduler's cluster.
 
 A `Run` is a pure function of its inputs: `function(spec, **settings) -> (metrics, trajectory)` on the
-vehicle of a `VehicleDocument` (the file's content, shipped with the run) with dotted-key `overrides`.
+vehicle of a `VehicleDocument` (the file's content, shipped with the run) with dotted-key `overrides`; a
+co-simulated run also ships its `plant` (an .ssp's bytes) and gets `function(spec, plant, parameters,
+**settings)`, `parameters` the .ssv values of its FMUs (its `ssv:` inputs).
 Workers need only this package. `connect` gives a Dask client: to `scheduler` (or the environment's
 RAYBOT_FMU_SCHEDULER), else to a LocalCluster of `workers` single-threaded processes (default: one per
 core). `run_study` maps the runs over it; a run that raises is a row with status "failed" and its error,
@@ -46,12 +48,22 @@ def package_digest() -> str:
     return source_digest()[:16]
 
 
+SSV = "ssv:"  # the prefix of an input that is an .ssv parameter of a co-simulated run's FMUs
+
+
 @dataclass(frozen=True)
 class Run:
     function: Callable[..., tuple[dict, dict | None]]
     document: VehicleDocument
     overrides: dict[str, Any] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
+    parameters: dict[str, float] = field(default_factory=dict)  # .ssv values, {'element.variable': value}
+    plant: bytes | None = field(default=None, repr=False)  # the .ssp a co-simulated run runs
+    plant_hash: str | None = field(default=None, init=False)
+
+    def __post_init__(self):
+        if self.plant is not None:
+            object.__setattr__(self, "plant_hash", hashlib.sha256(self.plant).hexdigest()[:16])
 
     @property
     def kind(self) -> str:
@@ -59,18 +71,20 @@ class Run:
 
     @property
     def inputs(self) -> dict[str, Any]:
-        return {**self.settings, **self.overrides}
+        return {**self.settings, **self.overrides, **{SSV + k: v for k, v in self.parameters.items()}}
 
     @property
     def run_id(self) -> str:
-        """Hash of the function, the vehicle's content and the inputs: the identity a resumed study skips."""
+        """Hash of the function, the vehicle's content, the plant's and the inputs: the identity a resumed study
+        skips."""
         what = [f"{self.function.__module__}.{self.function.__qualname__}", self.document.content_hash,
-                sorted(self.inputs.items())]
+                sorted(self.inputs.items())] + ([self.plant_hash] if self.plant is not None else [])
         return hashlib.sha256(json.dumps(what, default=str).encode()).hexdigest()[:16]
 
     def row(self, **fields) -> dict:
+        plant = {} if self.plant is None else {"plant_hash": self.plant_hash}
         return {"run_id": self.run_id, "kind": self.kind, "vehicle": self.document.name,
-                "vehicle_hash": self.document.content_hash, **self.inputs, **fields}
+                "vehicle_hash": self.document.content_hash, **plant, **self.inputs, **fields}
 
 
 def execute(run: Run, keep_trajectory: bool = False) -> tuple[dict, dict | None]:
@@ -78,7 +92,9 @@ def execute(run: Run, keep_trajectory: bool = False) -> tuple[dict, dict | None]
     started = time.perf_counter()
     trajectory = None
     try:
-        metrics, trajectory = run.function(spec_of(run.document, run.overrides), **run.settings)
+        spec = spec_of(run.document, run.overrides)
+        plant = () if run.plant is None else (run.plant, run.parameters)
+        metrics, trajectory = run.function(spec, *plant, **run.settings)
         outcome = {**metrics, "status": "ok", "error": None}
     except Exception as error:  # the run's failure is its row; the study goes on
         outcome = {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0]}
