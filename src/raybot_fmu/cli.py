@@ -184,12 +184,16 @@ def _cil(args) -> int:
         print(f"raybot-fmu: error: {exc.args[0]}", file=sys.stderr)
         return 2
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
+    table_file = args.out / "cil.parquet"
     results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
-                                 scheduler=args.scheduler)
+                                 scheduler=args.scheduler, table=table_file, progress=args.progress)
     print(table(results, skipped))
     paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
-    print(f"wrote {len(paths)} plots to {args.out}")
-    return 0 if all(r.passed for r in results) else 1
+    kept = sum(r.from_table for r in results)
+    print(f"wrote {len(paths)} plots and {table_file} to {args.out}"
+          + (f" ({kept} of the scenarios were in the table: not run again)" if kept else ""))
+    failed = [(f"scenario={r.scenario.name}", r.error) for r in results if r.error]
+    return max(_failed(failed, len(results), "scenarios"), 0 if all(r.passed for r in results) else 1)
 
 
 def _system_ssp(target: str, build: str) -> Path:
@@ -505,7 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     cil.add_argument("controller", nargs="?", default=None, metavar="CONTROLLER.fmu",
                      help="the controller FMU (FMI 2.0 co-simulation, the vehicle's contract)")
     cil.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: the whole suite)")
-    out(cil, "cil_<scenario>.png")
+    out(cil, "cil_<scenario>.png and cil.parquet (a study table: a row per scenario and controller)")
+    progress(cil)
     cil.add_argument("--jobs", type=_count, default=2, help="scenarios run in parallel (default 2)")
     scheduler(cil, "the plant .ssp and the controller FMU travel with each scenario")
     builds(cil, "the plant's FMUs")

@@ -4,10 +4,14 @@ The plant is the vehicle's own .ssp (built on demand, cached); our master runs i
 `controller` element replaced by the given FMU and the scenario's references set on its inputs; its
 current (hydro.current[1..3]) and initial speed (dynamics.initial.v[1]) go in as a parameter set (.ssv).
 The FMU is checked against the vehicle's controller contract first (refused before any simulation).
-Each scenario is a task of the study engine (`co_simulate`, on a local or remote Dask worker, `jobs` local
+Each scenario is a run of the study engine (`scenario_run`, on a local or remote Dask worker, `jobs` local
 workers at a time) that runs it in a child process (`child.py`: pythonfmu FMUs can abort at process exit),
-the plant .ssp and the controller FMU shipped to it as bytes. Signals: heading = yaw of the root body (unwrapped), speed = its forward velocity,
-depth = -z; averaged over `AVERAGE` s (the tailbeat's oscillation) before the metrics.
+the plant .ssp and the controller FMU shipped to it as bytes, and evaluates it there; with a `table`, one
+row per scenario x controller (its metrics, PASS/FAIL, status, error) goes into that study table, and a
+scenario already there (same scenario, vehicle, plant and controller) is not run again. A scenario whose
+co-simulation fails is a result with its error; the others finish. Signals: heading = yaw of the root body
+(unwrapped), speed = its forward velocity, depth = -z; averaged over `AVERAGE` s (the tailbeat's
+oscillation) before the metrics.
 """
 
 from __future__ import annotations
@@ -31,7 +35,8 @@ from ..fmi.ssp import Element, ssv_xml
 from ..hydro.parameters import moving_water
 from ..multibody.fmu import initial_ports
 from ..spatial import quat_to_euler
-from ..study.engine import run_points
+from ..study.engine import Run, connect, run_study
+from ..vehicle.overrides import read_document
 from . import metrics as mt
 from .scenarios import SUITE, Scenario
 
@@ -43,6 +48,9 @@ class CilError(RaybotError):
     """A scenario could not be run (the co-simulation failed): names the scenario and the master's message."""
 
 
+METRICS = ("rise_time", "settling_time", "overshoot", "rms_error", "effort", "violations")
+
+
 @dataclass
 class ScenarioResult:
     scenario: Scenario
@@ -50,10 +58,12 @@ class ScenarioResult:
     failures: list[str]
     series: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     wall_time: float = 0.0
+    error: str | None = None  # the co-simulation failed: why (no metrics, no series)
+    from_table: bool = False  # found in the study table, not run again (its series from its kept trajectory)
 
     @property
     def passed(self) -> bool:
-        return not self.failures
+        return not self.failures and self.error is None
 
 
 def why_not(scenario: Scenario, contract, moving_water: bool) -> str | None:
@@ -123,11 +133,10 @@ def _config(scenario: Scenario, contract, root: str, hydro_ports, dynamics_ports
             "output_interval": OUTPUT_INTERVAL, "step_size": step_size}
 
 
-def co_simulate(point: tuple[dict, bytes, str, bytes]) -> dict[str, np.ndarray]:
-    """One scenario's co-simulation (a task of the study engine, on any Dask worker): the child's config, the
-    plant .ssp's bytes, the controller FMU's file name and bytes travel with it; child.py runs it in a fresh
-    process in a temporary folder. Returns the recorded arrays; raises CilError naming the scenario."""
-    cfg, ssp, controller_name, controller = point
+def co_simulate(cfg: dict, ssp: bytes, controller_name: str, controller: bytes) -> dict[str, np.ndarray]:
+    """One scenario's co-simulation (on any Dask worker): the child's config, the plant .ssp's bytes, the controller
+    FMU's file name and bytes; child.py runs it in a fresh process in a temporary folder. Returns the recorded
+    arrays; raises CilError naming the scenario."""
     with tempfile.TemporaryDirectory(prefix="raybot_cil_") as tmp:
         work = Path(tmp)
         (work / "plant.ssp").write_bytes(ssp)
@@ -160,12 +169,39 @@ def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndar
             "joint_commands": np.array(joints).reshape(len(joints), t.size)}
 
 
+def scenario_run(spec, plant: bytes, controller_fmu: bytes, definition: Scenario, config: dict, scenario: str,
+                 controller: str) -> tuple[dict, dict]:
+    """One scenario as a study run (on a worker): co-simulated (`co_simulate`) and evaluated (`evaluate`, the
+    servo limits of `spec`); returns the metrics with `passed` and the failed thresholds, and the series."""
+    raw = co_simulate(config, plant, controller, controller_fmu)
+    servo = spec.actuator.servo
+    result = evaluate(definition, _signals(raw, definition, config, spec.root), servo.travel, servo.no_load_speed)
+    return ({**{m: result.metrics.get(m) for m in METRICS}, "passed": result.passed,
+             "failures": "; ".join(result.failures), "cosim_wall_time_s": float(raw["wall_time"])}, result.series)
+
+
+def _result(scenario: Scenario, row: dict, series: dict | None, table: Path | None) -> ScenarioResult:
+    """The ScenarioResult of a scenario's study row: its series as run by this call, else (a row found in the
+    table) from its trajectory file beside the table."""
+    if row["status"] != "ok":
+        return ScenarioResult(scenario, {}, [], error=row["error"])
+    from_table = series is None
+    if from_table:
+        with np.load(table.parent / row["trajectory"]) as kept:
+            series = dict(kept)
+    metrics = {m: row[m] for m in METRICS if row.get(m) is not None}
+    return ScenarioResult(scenario, metrics, row["failures"].split("; ") if row["failures"] else [], series,
+                          row["cosim_wall_time_s"], from_table=from_table)
+
+
 def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] = SUITE, *, jobs: int = 2,
               step_size: float | None = None, cache_dir: Path | None = None,
-              build: str | None = None, scheduler: str | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
+              build: str | None = None, scheduler: str | None = None, table: Path | None = None,
+              progress: bool | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
     """Check the FMU against the contract, then run the scenarios in the plant SSP of the `build` (default
-    fmi.build.default_build()), each a task of the study engine (`jobs` local workers, or the `scheduler`'s
-    cluster); returns (results, skipped as (scenario, reason))."""
+    fmi.build.default_build()), each a run of the study engine (`jobs` local workers, or the `scheduler`'s
+    cluster), its row in the study `table` when given (scenarios already there not run again: their series read
+    from their kept trajectories); returns (results, skipped as (scenario, reason))."""
     path, spec = vehicle_file(vehicle)
     contract = controller_contract(path)
     require_fmu(Path(controller_fmu), contract)
@@ -174,28 +210,29 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
     ssp = ensure_system(path, components_for(spec), cache_dir=cache_dir, build=build)
     hydro = next(c for c in components_for(spec) if c.name == "hydro").create(path).ports
     dynamics = initial_ports(spec)
-    servo = spec.actuator.servo
     configs = [_config(s, contract, spec.root, hydro, dynamics, step_size) for s in runnable]
-    plant, controller = ssp.read_bytes(), Path(controller_fmu).read_bytes()
-    raws = run_points(co_simulate, [(cfg, plant, Path(controller_fmu).name, controller) for cfg in configs],
-                      jobs, label="CIL scenarios", scheduler=scheduler) if runnable else []
-    results = []
-    for s, cfg, raw in zip(runnable, configs, raws):
-        results.append(evaluate(s, _signals(raw, s, cfg, spec.root), servo.travel, servo.no_load_speed))
-        results[-1].wall_time = float(raw["wall_time"])
-    return results, skipped
+    files = {"plant": ssp.read_bytes(), "controller_fmu": Path(controller_fmu).read_bytes()}
+    document = read_document(vehicle)
+    runs = [Run(scenario_run, document, settings={"scenario": s.name, "controller": Path(controller_fmu).name},
+                files=files, arguments={"definition": s, "config": cfg}) for s, cfg in zip(runnable, configs)]
+    if not runs:
+        return [], skipped
+    with connect(scheduler, min(len(runs), jobs)) as client:
+        study = run_study(runs, client, table, keep_trajectories=True, show_progress=progress, label="CIL scenarios")
+    return [_result(s, row, study.trajectories.get(row["run_id"]), table) for s, row in zip(runnable, study.rows)], \
+        skipped
 
 
 def table(results: Sequence[ScenarioResult], skipped: Sequence[tuple] = ()) -> str:
     """The PASS/FAIL table (metrics, then the failed thresholds)."""
-    cols = ("rise_time", "settling_time", "overshoot", "rms_error", "effort", "violations")
+    cols = METRICS
     head = f"{'scenario':<14s} {'rise [s]':>9s} {'settle [s]':>10s} {'overshoot':>9s} {'RMS err':>9s} " \
            f"{'effort':>8s} {'violation':>9s}  result"
     lines = [head, "-" * len(head)]
     for r in results:
         cells = [f"{r.metrics[c]:.3g}" if c in r.metrics and math.isfinite(r.metrics[c]) else
                  ("inf" if c in r.metrics else "-") for c in cols]
-        verdict = "PASS" if r.passed else "FAIL: " + "; ".join(r.failures)
+        verdict = f"ERROR: {r.error}" if r.error else "PASS" if r.passed else "FAIL: " + "; ".join(r.failures)
         lines.append(f"{r.scenario.name:<14s} {cells[0]:>9s} {cells[1]:>10s} {cells[2]:>9s} {cells[3]:>9s} "
                      f"{cells[4]:>8s} {cells[5]:>9s}  {verdict}")
     lines += [f"{s.name:<14s} {reason}" for s, reason in skipped]
@@ -203,14 +240,15 @@ def table(results: Sequence[ScenarioResult], skipped: Sequence[tuple] = ()) -> s
 
 
 def plot(results: Sequence[ScenarioResult], out: Path, label: str) -> list[Path]:
-    """One PNG per scenario: tracked signal (raw, averaged, reference) and the servo command."""
+    """One PNG per scenario with a series (not those whose co-simulation failed): tracked signal (raw, averaged,
+    reference) and the servo command."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from .scenarios import TRACKED
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for r in results:
+    for r in (r for r in results if r.series):
         s = r.series
         fig, (a, b) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
         a.plot(s["time"], s["tracked"], lw=0.5, color="0.6", label="measured")

@@ -121,9 +121,9 @@ def run(args) -> int:
     elif split[0][2]:
         raise RaybotError(f"'{SSV}{next(iter(split[0][2]))}': .ssv parameters set the FMUs of a co-simulation: only "
                           f"--kind {', '.join(k for k, v in KINDS.items() if v.cosimulated)} co-simulates")
-    data = None if ssp is None else ssp.read_bytes()
-    runs = [Run(kind.function, document, overrides, settings, parameters, data)
-            for settings, overrides, parameters in split]
+    files = {} if ssp is None else {"plant": ssp.read_bytes()}
+    runs = [Run(kind.function, document, overrides, settings, parameters, files,
+                {"parameters": parameters} if kind.cosimulated else {}) for settings, overrides, parameters in split]
     table = args.out / TABLE
     where = args.scheduler or os.environ.get(SCHEDULER_ENV) or "an embedded local cluster"
     with connect(args.scheduler, args.workers) as client:

@@ -1,9 +1,11 @@
 """Running a study's runs on Dask: an embedded local cluster, or a scheduler's cluster.
 
 A `Run` is a pure function of its inputs: `function(spec, **settings) -> (metrics, trajectory)` on the
-vehicle of a `VehicleDocument` (the file's content, shipped with the run) with dotted-key `overrides`; a
-co-simulated run also ships its `plant` (an .ssp's bytes) and gets `function(spec, plant, parameters,
-**settings)`, `parameters` the .ssv values of its FMUs (its `ssv:` inputs).
+vehicle of a `VehicleDocument` (the file's content, shipped with the run) with dotted-key `overrides`; a run
+may also ship `files` (an .ssp's, an FMU's bytes: hashed into its identity, `<name>_hash` columns) and
+`arguments` derived from its inputs (not columns), both handed to the function as keywords:
+`function(spec, **files, **arguments, **settings)`. A co-simulated run's `parameters` are the .ssv values
+of its FMUs (its `ssv:` inputs).
 Workers need only this package. `connect` gives a Dask client: to `scheduler` (or the environment's
 RAYBOT_FMU_SCHEDULER), else to a LocalCluster of `workers` single-threaded processes (default: one per
 core). `run_study` maps the runs over it; a run that raises is a row with status "failed" and its error,
@@ -58,12 +60,12 @@ class Run:
     overrides: dict[str, Any] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
     parameters: dict[str, float] = field(default_factory=dict)  # .ssv values, {'element.variable': value}
-    plant: bytes | None = field(default=None, repr=False)  # the .ssp a co-simulated run runs
-    plant_hash: str | None = field(default=None, init=False)
+    files: dict[str, bytes] = field(default_factory=dict, repr=False)  # shipped with the run: an .ssp, an FMU
+    arguments: dict[str, Any] = field(default_factory=dict, repr=False)  # derived from the inputs: not columns
+    file_hashes: dict[str, str] = field(default_factory=dict, init=False)
 
     def __post_init__(self):
-        if self.plant is not None:
-            object.__setattr__(self, "plant_hash", hashlib.sha256(self.plant).hexdigest()[:16])
+        self.file_hashes.update({name: hashlib.sha256(data).hexdigest()[:16] for name, data in self.files.items()})
 
     @property
     def kind(self) -> str:
@@ -75,16 +77,16 @@ class Run:
 
     @property
     def run_id(self) -> str:
-        """Hash of the function, the vehicle's content, the plant's and the inputs: the identity a resumed study
-        skips."""
+        """Hash of the function, the vehicle's content, the shipped files' and the inputs: the identity a resumed
+        study skips."""
         what = [f"{self.function.__module__}.{self.function.__qualname__}", self.document.content_hash,
-                sorted(self.inputs.items())] + ([self.plant_hash] if self.plant is not None else [])
+                sorted(self.inputs.items())] + sorted(self.file_hashes.items())
         return hashlib.sha256(json.dumps(what, default=str).encode()).hexdigest()[:16]
 
     def row(self, **fields) -> dict:
-        plant = {} if self.plant is None else {"plant_hash": self.plant_hash}
         return {"run_id": self.run_id, "kind": self.kind, "vehicle": self.document.name,
-                "vehicle_hash": self.document.content_hash, **plant, **self.inputs, **fields}
+                "vehicle_hash": self.document.content_hash,
+                **{f"{name}_hash": h for name, h in self.file_hashes.items()}, **self.inputs, **fields}
 
 
 def execute(run: Run, keep_trajectory: bool = False) -> tuple[dict, dict | None]:
@@ -92,9 +94,8 @@ def execute(run: Run, keep_trajectory: bool = False) -> tuple[dict, dict | None]
     started = time.perf_counter()
     trajectory = None
     try:
-        spec = spec_of(run.document, run.overrides)
-        plant = () if run.plant is None else (run.plant, run.parameters)
-        metrics, trajectory = run.function(spec, *plant, **run.settings)
+        metrics, trajectory = run.function(spec_of(run.document, run.overrides), **run.files, **run.arguments,
+                                           **run.settings)
         outcome = {**metrics, "status": "ok", "error": None}
     except Exception as error:  # the run's failure is its row; the study goes on
         outcome = {"status": "failed", "error": f"{type(error).__name__}: {error}".splitlines()[0]}
@@ -212,22 +213,6 @@ def _save_trajectory(table: Path, run_id: str, trajectory: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, **{k: np.asarray(v) for k, v in trajectory.items()})
     return path
-
-
-def run_points(function: Callable, points: list, jobs: int | None = None, label: str = "points",
-               show_progress: bool | None = None, scheduler: str | None = None) -> list:
-    """[function(p) for p in points] on an embedded Dask cluster of `jobs` workers (default: one per core, at most
-    one per point) or the `scheduler`'s, order kept; the first exception is raised."""
-    from distributed import as_completed
-
-    show = sys.stdout.isatty() if show_progress is None else show_progress
-    started = time.perf_counter()
-    with connect(scheduler, min(len(points), jobs or os.cpu_count() or 1)) as client:
-        futures = client.map(function, points, pure=False)
-        for k, _ in enumerate(as_completed(futures), 1):
-            if show:
-                progress(k, len(points), started, label)
-        return client.gather(futures)
 
 
 def run_local(runs: list[Run], workers: int | None = None, scheduler: str | None = None, label: str = "study",

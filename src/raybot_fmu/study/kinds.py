@@ -6,7 +6,8 @@ A kind's settings are its function's keyword parameters (their defaults are the 
   maneuver  experiments.maneuvers.maneuver    (Fig. 11's runs: where a straight swim, turn or dive ends)
   cosim     experiments.swim.cosim_swim       (the main job: a swim through the vehicle's .ssp with our master;
                                                `ssv:` keys set its FMUs' parameters)
-A co-simulated kind's function takes the plant (.ssp bytes) and the .ssv parameters after the spec.
+A co-simulated kind's function takes the plant (.ssp bytes, a file of the run) and the .ssv parameters after
+the spec.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from ..experiments import glide, maneuvers, swim, tailbeat
 class Kind:
     function: Callable
     metrics: tuple[str, ...]
-    cosimulated: bool = False  # runs an .ssp: takes (spec, plant, parameters, **settings)
+    cosimulated: bool = False  # runs an .ssp: takes (spec, plant=, parameters=, **settings)
 
     @property
     def settings(self) -> dict[str, Any]:
