@@ -1,8 +1,10 @@
 """The CIL suite as a study table: one row per scenario x controller (metrics, PASS/FAIL, status, error), a
 scenario whose co-simulation fails recorded without stopping the others, a second run resumed from the table
-(series from the kept trajectories), `raybot-fmu plot` on the table. Controller: raybot_tail's own
+(series from the kept trajectories), another controller's rows added by the `cil` command, `raybot-fmu plot` on the
+table. Controller: raybot_tail's own
 TailbeatController.fmu (native, from the build cache); scenario: the 15 s saturation run."""
 
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -39,5 +41,11 @@ def test_cil_rows_go_into_a_study_table_a_failed_scenario_stops_nothing_and_a_re
     assert np.array_equal(again.series["command"], ok.series["command"])  # from its kept trajectory
     assert bad_again.error.startswith("CilError: scenario 'forever'") and not bad_again.from_table  # retried
     assert read_table(table)[0] == rows[0]  # the row found in the table, not run again
-    assert main(["plot", str(table), "--x", "scenario", "--y", "rms_error", "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "plot_rms_error_vs_scenario.png").is_file()
+    other = shutil.copy(controller, tmp_path / "Other.fmu")  # another controller: rows of its own in the table
+    assert main(["cil", "raybot_tail", str(other), "--scenarios", "saturation", "--out", str(tmp_path)]) == 0
+    assert [(r["scenario"], r["controller"]) for r in read_table(table)] == \
+        [("saturation", "TailbeatController.fmu"), ("forever", "TailbeatController.fmu"), ("saturation", "Other.fmu")]
+    assert (tmp_path / "cil_saturation.png").is_file()
+    assert main(["plot", str(table), "--x", "scenario", "--y", "rms_error", "--hue", "controller",
+                 "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "plot_rms_error_vs_scenario_by_controller.png").is_file()
