@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_options import REQUIRED as _REQUIRED, finite as _finite, out, positive as _positive, progress, scheduler, \
+    stop_time, vehicle
 from .errors import RaybotError
 
 
@@ -182,12 +184,16 @@ def _cil(args) -> int:
         print(f"raybot-fmu: error: {exc.args[0]}", file=sys.stderr)
         return 2
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
+    table_file = args.out / "cil.parquet"
     results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
-                                 scheduler=args.scheduler)
+                                 scheduler=args.scheduler, table=table_file, progress=args.progress)
     print(table(results, skipped))
     paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
-    print(f"wrote {len(paths)} plots to {args.out}")
-    return 0 if all(r.passed for r in results) else 1
+    kept = sum(r.from_table for r in results)
+    print(f"wrote {len(paths)} plots and {table_file} to {args.out}"
+          + (f" ({kept} of the scenarios were in the table: not run again)" if kept else ""))
+    failed = [(f"scenario={r.scenario.name}", r.error) for r in results if r.error]
+    return max(_failed(failed, len(results), "scenarios"), 0 if all(r.passed for r in results) else 1)
 
 
 def _system_ssp(target: str, build: str) -> Path:
@@ -287,25 +293,6 @@ def _check_steps(stop_time: float, dt: float) -> None:
                           f"more than the bound {MAX_STEPS}")
 
 
-def _finite(text: str) -> float:
-    """A finite number (argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got '{text}'")
-    return value
-
-
-def _positive(text: str) -> float:
-    """A finite number > 0 (argparse type): times, steps, masses."""
-    value = _finite(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got '{text}'")
-    return value
-
-
 def _count(text: str) -> int:
     """An integer >= 1 (argparse type): --jobs."""
     try:
@@ -328,29 +315,6 @@ def _positives(text: str) -> list[float]:
     return _floats(text, _positive)
 
 
-def _out_folder(text: str) -> Path:
-    """An output folder (argparse type): absent (created) or a folder, not a file."""
-    path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"'{text}' exists and is not a folder")
-    return path
-
-
-def _out_folder_or(suffix: str):
-    """argparse type of --out: a folder (as _out_folder), or (deprecated) a file name ending in `suffix`, which
-    must not be a folder and must be in a folder that exists (checked before any run)."""
-    def check(text: str) -> Path:
-        path = Path(text)
-        if path.suffix != suffix:
-            return _out_folder(text)
-        if path.is_dir():
-            raise argparse.ArgumentTypeError(f"'{text}' is a folder, not a file name")
-        if not path.parent.is_dir():
-            raise argparse.ArgumentTypeError(f"the folder '{path.parent}' of '{text}' does not exist")
-        return path
-    return check
-
-
 def _out_file(args, name: str) -> Path:
     """The file a command writes: DIR/<name> of --out DIR (created), or the deprecated --out FILE as given."""
     if args.out.suffix == Path(name).suffix:
@@ -361,18 +325,6 @@ def _out_file(args, name: str) -> Path:
 
 def _note(text: str) -> None:
     print(f"raybot-fmu: note: {text}", file=sys.stderr)
-
-
-class _Deprecated(argparse.Action):
-    """An old spelling of an option: stores its value into the new option's `dest`; main() prints a note."""
-
-    def __init__(self, option_strings, dest, instead: str, **kwargs):
-        super().__init__(option_strings, dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kwargs)
-        self.instead = instead
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, values)
-        namespace.notes = [*getattr(namespace, "notes", []), f"{option_string} is deprecated: {self.instead}"]
 
 
 def _in_file(text: str) -> Path:
@@ -397,18 +349,30 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _failed(failed: list[tuple[str, str]], total: int, what: str) -> int:
+    """An experiment's exit status: 1 when runs failed (each named with its error on stderr; the figures were made
+    from the others), else 0."""
+    for name, error in failed:
+        print(f"raybot-fmu: failed: {name}: {error}", file=sys.stderr)
+    if failed:
+        print(f"raybot-fmu: {len(failed)} of {total} {what} failed: their points are missing from the outputs",
+              file=sys.stderr)
+    return 1 if failed else 0
+
+
 def _sweep(args) -> int:
     """Seed Fig. 10: tailbeat frequency sweep -> DIR/tailbeat_sweep.csv and .png."""
     from .experiments.runner import format_rows
     from .experiments.tailbeat import COLUMNS, sweep_tailbeat, write_sweep
 
     _check_window(args)
-    rows = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.stop_time, args.window, args.step_size,
-                          args.jobs, args.scheduler, progress=args.progress)
-    csv, png = write_sweep(rows, args.out, args.vehicle)
-    print(format_rows(rows, COLUMNS))
-    print(f"wrote {csv} and {png}")
-    return 0
+    rows, failed = sweep_tailbeat(args.vehicle, args.freqs, args.amplitude, args.stop_time, args.window,
+                                  args.step_size, args.jobs, args.scheduler, progress=args.progress)
+    if rows:
+        csv, png = write_sweep(rows, args.out, args.vehicle, [name for name, _ in failed])
+        print(format_rows(rows, COLUMNS))
+        print(f"wrote {csv} and {png}")
+    return _failed(failed, len(rows) + len(failed), "swims")
 
 
 def _glide(args) -> int:
@@ -417,12 +381,13 @@ def _glide(args) -> int:
     from .experiments.runner import format_rows
 
     _check_window(args)
-    rows = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.stop_time, args.window,
-                       args.step_size, args.jobs, args.scheduler, progress=args.progress)
-    csv, png = write_glide(rows, args.out, args.vehicle)
-    print(format_rows(rows, COLUMNS))
-    print(f"wrote {csv} and {png}")
-    return 0
+    rows, failed = sweep_glide(args.vehicle, args.ballast_x, args.ballast_mass, args.depth, args.stop_time,
+                               args.window, args.step_size, args.jobs, args.scheduler, progress=args.progress)
+    if rows:
+        csv, png = write_glide(rows, args.out, args.vehicle, [name for name, _ in failed])
+        print(format_rows(rows, COLUMNS))
+        print(f"wrote {csv} and {png}")
+    return _failed(failed, len(rows) + len(failed), "glides")
 
 
 def _maneuvers(args) -> int:
@@ -433,11 +398,11 @@ def _maneuvers(args) -> int:
     unknown = [n for n in args.names if n not in MANEUVERS]
     if unknown:
         raise RaybotError(f"--names: unknown manoeuvre '{unknown[0]}' (known: {', '.join(MANEUVERS)})")
-    results = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs, args.scheduler,
-                            progress=args.progress)
+    results, failed = run_maneuvers(args.vehicle, args.stop_time, args.step_size, args.names, args.jobs,
+                                    args.scheduler, progress=args.progress)
     for path in write_maneuvers(results, args.out):
         print(f"wrote {path}")
-    return 0
+    return _failed(failed, len(results) + len(failed), "manoeuvres")
 
 
 DESCRIPTION = ("Simulate biomimetic underwater vehicles (the electric-ray robot RayBot: rigid bodies, impulse-based "
@@ -458,9 +423,6 @@ typical workflow:
   raybot-fmu swim raybot_full --stop-time 10         # the main job, FMUs built on demand: out/swim.csv, .png
   raybot-fmu sweep tailbeat raybot_tail --freqs 1,2,3  # seed Fig. 10: out/tailbeat_sweep.csv, .png
 """
-
-_REQUIRED = object()  # the vehicle_default of a command whose vehicle must be given
-
 
 def _settle(args) -> None:
     """After parsing: the deprecated `--vehicle V` (and cil's old order CONTROLLER --vehicle V) into the
@@ -505,33 +467,6 @@ def build_parser() -> argparse.ArgumentParser:
                                  f"is found) or pythonfmu (the reference build, needs this Python); "
                                  f"default here: {default_build()}")
 
-    def vehicle(p, default=_REQUIRED, shown=None, deprecated=True):
-        """The vehicle, positional; `--vehicle V` its deprecated spelling where a command took that before."""
-        if default is _REQUIRED and not deprecated:
-            p.add_argument("vehicle", metavar="VEHICLE", help="a shipped vehicle's name or a vehicle file (.toml)")
-            return
-        p.add_argument("vehicle", nargs="?", default=None, metavar="VEHICLE",
-                       help="a shipped vehicle's name or a vehicle file (.toml)"
-                            + ("" if default is _REQUIRED else f"; default {shown or default}"))
-        p.add_argument("--vehicle", dest="vehicle_option", action=_Deprecated, instead="give the vehicle positionally")
-        p.set_defaults(vehicle_default=default)
-
-    def out(p, writes, legacy=None, default=Path("out")):
-        p.add_argument("--out", type=_out_folder if legacy is None else _out_folder_or(legacy), default=default,
-                       metavar="DIR", help="output folder, created" + (f" (default {default}/)" if default else "")
-                                           + f"; writes {writes}")
-        if legacy is not None:
-            p.set_defaults(out_legacy=legacy)
-
-    def stop_time(p, default, what="simulated time", deprecated=False):
-        p.add_argument("--stop-time", type=_positive, default=default, help=f"{what} [s] (default {default:g})")
-        if deprecated:
-            p.add_argument("--duration", dest="stop_time", type=_positive, action=_Deprecated, instead="use --stop-time")
-
-    def progress(p):
-        p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                       help="a progress bar on stderr (default: when stdout is a terminal)")
-
     run = sub.add_parser("run", help="simulate a vehicle monolithically; summary, CSV and plot")
     vehicle(run, deprecated=False)
     stop_time(run, 5.0)
@@ -574,11 +509,10 @@ def build_parser() -> argparse.ArgumentParser:
     cil.add_argument("controller", nargs="?", default=None, metavar="CONTROLLER.fmu",
                      help="the controller FMU (FMI 2.0 co-simulation, the vehicle's contract)")
     cil.add_argument("--scenarios", default=None, help="comma-separated scenario names (default: the whole suite)")
-    out(cil, "cil_<scenario>.png")
+    out(cil, "cil_<scenario>.png and cil.parquet (a study table: a row per scenario and controller)")
+    progress(cil)
     cil.add_argument("--jobs", type=_count, default=2, help="scenarios run in parallel (default 2)")
-    cil.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                     help="run the scenarios on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else "
-                          "embedded); the plant .ssp and the controller FMU travel with each scenario")
+    scheduler(cil, "the plant .ssp and the controller FMU travel with each scenario")
     builds(cil, "the plant's FMUs")
     cil.set_defaults(handler=_cil)
 
@@ -614,8 +548,7 @@ def build_parser() -> argparse.ArgumentParser:
         stop_time(p, stop, f"simulated time per {name.removesuffix('s')} run", deprecated=True)
         p.add_argument("--step-size", type=_positive, default=2e-3, help="time step [s] (default 0.002)")
         p.add_argument("--jobs", type=_count, default=None, help="workers of the embedded Dask cluster (default: all cores)")
-        p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                       help="run on this Dask scheduler's cluster (default $RAYBOT_FMU_SCHEDULER, else embedded)")
+        scheduler(p)
         progress(p)
         p.set_defaults(handler=handler)
         return p

@@ -2,7 +2,8 @@
 
 Writes DIR/study.parquet (DIR/study.csv with --csv; DIR/trajectories/<run_id>.npz with
 --keep-trajectories), prints the varied inputs and the chosen metrics of every run, and exits 1 when a
-run failed (its row holds the error). Runs already in DIR/study.parquet with status ok are not run again.
+run failed (its row holds the error). Runs already in DIR/study.parquet (or its part files) with status ok, made
+by the same package sources, are not run again.
 """
 
 from __future__ import annotations
@@ -12,53 +13,83 @@ import math
 import os
 from pathlib import Path
 
+from ..cli_options import out, progress, scheduler, vehicle
+from ..components import components_for, vehicle_file
 from ..errors import RaybotError
+from ..fmi.build import ensure_system
+from ..fmi.ssp import read_ssp
 from ..tables import did_you_mean
 from ..vehicle.overrides import SECTIONS, check_keys, read_document
 from .design import parse_sample, parse_set, runs as design_runs
-from .engine import SCHEDULER_ENV, Run, connect, run_study
+from .engine import SCHEDULER_ENV, SSV, Run, connect, run_study
 from .kinds import KINDS
 
 TABLE = "study.parquet"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("vehicle", help="a shipped vehicle's name or a path to a vehicle file (.toml)")
+    vehicle(parser, deprecated=False)
     parser.add_argument("--kind", choices=tuple(KINDS), default="swim",
-                        help="what each run does (default swim: a steady swim at a commanded tailbeat, Fig. 10)")
+                        help="what each run does (default swim: a steady swim at a commanded tailbeat, Fig. 10; "
+                             "cosim: the swim through the vehicle's .ssp with our master, its FMU parameters as ssv: "
+                             "keys)")
     parser.add_argument("--set", dest="grid", action="append", default=[], metavar="KEY=start:stop:n|a,b,c",
-                        help="grid values of a setting of the kind (frequency, duration, ...) or of a vehicle-file "
-                             "key (tail_root.stiffness, controller.amplitude, ...); repeatable")
+                        help="grid values of a setting of the kind (frequency, duration, ...), of a vehicle-file "
+                             "key (tail_root.stiffness, controller.amplitude, ...) or, with --kind cosim, of an FMU "
+                             "parameter of the .ssv (ssv:dynamics.tail_root.stiffness, ...); repeatable")
     parser.add_argument("--sample", action="append", default=[], metavar="KEY=uniform(a,b)|loguniform(a,b)",
                         help="random values of a key, --n of them; repeatable")
     parser.add_argument("--n", type=int, default=0, help="number of sampled points (with --sample)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sample (default 0)")
     parser.add_argument("--metric", action="append", default=None,
                         help="a metric to print (repeatable; default: all of the kind); the table keeps them all")
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    out(parser, f"{TABLE} (and its part files while it runs), study.csv, trajectories/")
     parser.add_argument("--csv", action="store_true", help="also write DIR/study.csv")
     parser.add_argument("--keep-trajectories", action="store_true", help="write DIR/trajectories/<run_id>.npz per run")
-    parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
-                        help=f"a Dask scheduler to run on (default ${SCHEDULER_ENV}, else an embedded local cluster)")
+    scheduler(parser)
     parser.add_argument("--workers", type=int, default=None,
                         help="workers of the embedded cluster (default: one per core)")
-    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                        help="progress bar over the runs (default: only on a terminal)")
+    progress(parser, "a progress bar over the runs")
 
 
-def split_inputs(kind, document, point: dict) -> tuple[dict, dict]:
-    """(settings, vehicle-file overrides) of one run's inputs: a key without a dot is a setting of the kind."""
+def split_inputs(kind, point: dict) -> tuple[dict, dict, dict]:
+    """(settings, vehicle-file overrides, .ssv parameters) of one run's inputs: a key `ssv:NAME` is a parameter of
+    the FMUs, a dotted key a vehicle-file key, a key without a dot a setting of the kind."""
     settings = dict(kind.settings)
-    overrides = {}
+    overrides, parameters = {}, {}
     for key, value in point.items():
-        if "." in key:
+        if key.startswith(SSV):
+            parameters[key.removeprefix(SSV)] = value
+        elif "." in key:
             overrides[key] = value
         elif key in settings:
             settings[key] = value
         else:
             raise RaybotError(f"'{key}': not a setting of this kind of run ({', '.join(settings)}) nor a "
                               f"vehicle-file key (SECTION.KEY or BODY.KEY){did_you_mean(key, [*settings, *SECTIONS])}")
-    return settings, overrides
+    return settings, overrides, parameters
+
+
+def plant(vehicle: str) -> Path:
+    """The vehicle's .ssp of native FMUs (cached, built on demand): what a co-simulated kind's runs run."""
+    path, spec = vehicle_file(vehicle)
+    return ensure_system(path, components_for(spec), build="native")
+
+
+def check_parameters(points: list[dict], ssp: Path) -> None:
+    """Refuse an `ssv:` key that is no parameter of the .ssp's FMUs (with the closest name) or a value that is no
+    number, in one line, before anything runs."""
+    known = read_ssp(ssp).parameters
+    for point in points:
+        for key, value in point.items():
+            if not key.startswith(SSV):
+                continue
+            name = key.removeprefix(SSV)
+            if name not in known:
+                raise RaybotError(f"'{key}': not a parameter of the FMUs of {ssp.name} (names as in its .ssv, "
+                                  f"ELEMENT.VARIABLE){did_you_mean(name, list(known))}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise RaybotError(f"'{key}': the value {value!r} is not a number")
 
 
 def _cell(value) -> str:
@@ -68,8 +99,6 @@ def _cell(value) -> str:
 
 
 def run(args) -> int:
-    if args.out.exists() and not args.out.is_dir():
-        raise RaybotError(f"--out '{args.out}' exists and is not a folder")
     if args.workers is not None and args.workers < 1:
         raise RaybotError(f"--workers must be at least 1, got {args.workers}")
     kind = KINDS[args.kind]
@@ -79,9 +108,22 @@ def run(args) -> int:
                           f"({', '.join(kind.metrics)}){did_you_mean(unknown[0], kind.metrics)}")
     points = design_runs([parse_set(t) for t in args.grid], [parse_sample(t) for t in args.sample], args.n, args.seed)
     document = read_document(args.vehicle)
-    split = [split_inputs(kind, document, p) for p in points]
+    split = [split_inputs(kind, p) for p in points]
     check_keys(document, split[0][1])
-    runs = [Run(kind.function, document, overrides, settings) for settings, overrides in split]
+    ssp = None
+    if kind.cosimulated:
+        if split[0][1]:
+            raise RaybotError(f"'{next(iter(split[0][1]))}': a {args.kind} run co-simulates the vehicle's built FMUs: "
+                              f"vary their parameters as {SSV}ELEMENT.VARIABLE keys (the names of its .ssv), not "
+                              "vehicle-file keys")
+        ssp = plant(args.vehicle)
+        check_parameters(points, ssp)
+    elif split[0][2]:
+        raise RaybotError(f"'{SSV}{next(iter(split[0][2]))}': .ssv parameters set the FMUs of a co-simulation: only "
+                          f"--kind {', '.join(k for k, v in KINDS.items() if v.cosimulated)} co-simulates")
+    files = {} if ssp is None else {"plant": ssp.read_bytes()}
+    runs = [Run(kind.function, document, overrides, settings, parameters, files,
+                {"parameters": parameters} if kind.cosimulated else {}) for settings, overrides, parameters in split]
     table = args.out / TABLE
     where = args.scheduler or os.environ.get(SCHEDULER_ENV) or "an embedded local cluster"
     with connect(args.scheduler, args.workers) as client:
@@ -90,14 +132,15 @@ def run(args) -> int:
     varied = [k for k in points[0] if len({repr(p[k]) for p in points}) > 1] or list(points[0])
     metrics = args.metric or list(kind.metrics)
     print(f"{document.name}: {len(runs)} {args.kind} runs on {where}: {result.skipped} already in {table}, "
-          f"ran {result.executed}")
+          f"ran {result.executed}" + (f" ({result.stale} of them again: their rows were made by other package "
+                                      "sources)" if result.stale else ""))
     header = varied + metrics + ["status"]
     width = [max(len(c), 10) for c in header]
     print("  ".join(c.rjust(w) for c, w in zip(header, width)))
     for row in result.rows:
         print("  ".join(_cell(row.get(c)).rjust(w) for c, w in zip(header, width)))
-    failed = [row for row in result.rows if row["status"] != "ok"]
-    for row in failed:
-        print(f"failed: {', '.join(f'{k}={row[k]}' for k in varied)}: {row['error']}")
+    failed = result.failures(varied)
+    for name, error in failed:
+        print(f"failed: {name}: {error}")
     print(f"wrote {table}" + (f" and {table.with_suffix('.csv')}" if args.csv else ""))
     return 1 if failed else 0

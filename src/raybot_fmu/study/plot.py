@@ -1,6 +1,7 @@
 """`raybot-fmu plot STUDY --x KEY --y METRIC [--hue KEY]`: a metric against an input, from a study's table.
 
-STUDY is a study's Parquet table or the folder holding its study.parquet. The runs with status ok are
+STUDY is a study's Parquet table or the folder holding its study.parquet (with the part files of a study that
+was interrupted: their rows too). The runs with status ok are
 drawn, sorted by x, one line per value of the hue key; writes DIR/plot_<y>_vs_<x>[_by_<hue>].png.
 """
 
@@ -9,10 +10,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..cli_options import out
 from ..errors import RaybotError
 from ..tables import did_you_mean
 from .command import TABLE
-from .table import columns, read_table
+from .table import columns, has_table, read_table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -20,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--x", required=True, help="the input (or column) on the horizontal axis")
     parser.add_argument("--y", required=True, help="the metric (or column) on the vertical axis")
     parser.add_argument("--hue", default=None, help="a column: one line per value")
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
+    out(parser, "plot_<y>_vs_<x>[_by_<hue>].png")
 
 
 def _safe(name: str) -> str:
@@ -54,10 +56,8 @@ def plot_study(rows: list[dict], x: str, y: str, hue: str | None, path: Path, ti
 
 def run(args) -> int:
     table = args.study / TABLE if args.study.is_dir() else args.study
-    if not table.is_file():
+    if not has_table(table):
         raise RaybotError(f"{table}: no such study table")
-    if args.out.exists() and not args.out.is_dir():
-        raise RaybotError(f"--out '{args.out}' exists and is not a folder")
     rows = read_table(table)
     known = columns(rows)
     for option, name in (("--x", args.x), ("--y", args.y), ("--hue", args.hue)):
