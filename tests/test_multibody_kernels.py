@@ -141,3 +141,47 @@ def test_a_fast_spin_returns_to_its_start_forward_and_back_with_the_midpoint_new
         state = step(model, state, np.zeros((1, 6)), np.zeros(0), dt)
     assert np.abs(state.nu - start.nu).max() < 1e-9  # of 40 rad/s
     assert np.abs(state.q - start.q).max() < 1e-10 and np.abs(state.r - start.r).max() < 1e-11
+
+
+def _system_at(model, state, limits_on):
+    """The solver rows J at a state (numbers) and a mask with the limit rows on or off."""
+    _, J_all = kernels.system_rows(model, state.r, state.q)
+    J = J_all[kernels.solver_rows(model)].astype(object)
+    mask = np.ones(len(J))
+    mask[model.constraints.n_rows:] = 1.0 if limits_on else 0.0
+    return J, mask
+
+
+@pytest.mark.parametrize("limits_on", [False, True])
+@pytest.mark.parametrize("case", ["every kind", "raybot_full"])
+def test_kkt_solve_equals_the_dense_solve_of_the_regularized_system(moving, case, limits_on):
+    """kernels.solve of kernels.factor (LGS: the block LDL^T of [[M, Jm^T], [Jm, -E]] in the tree's order) gives the
+    dlambda of numpy's dense solve of A = Jm M^-1 Jm^T + diag(E), and M^-1 Jm^T dlambda, to round-off."""
+    if case == "raybot_full":
+        from raybot_fmu.components import vehicle_file
+        spec = vehicle_file("raybot_full")[1]
+        model = compile_model(spec)
+        state = initial_state(model, spec)
+    else:
+        model, state, _ = moving
+    J, mask = _system_at(model, state, limits_on)
+    A, MinvJt = (x.astype(float) for x in kernels.effective_mass(model, J, mask))
+    rhs = np.random.default_rng(1).standard_normal(len(J)) * mask
+    dlam, dnu = (x.astype(float) for x in kernels.solve(model, kernels.factor(model, J, mask), rhs.astype(object)))
+    expected = np.linalg.solve(A, rhs)
+    assert np.abs(dlam - expected).max() <= 1e-12 * np.abs(expected).max()
+    assert np.abs(dnu - MinvJt @ expected).max() <= 1e-12 * np.abs(MinvJt @ expected).max()
+    assert np.all(dlam[mask == 0] == 0.0)
+
+
+@pytest.mark.parametrize("vehicle", ["raybot_full", "double_pendulum", "chain3"])
+def test_kkt_order_eliminates_a_tree_without_fill(vehicle):
+    """In kkt_nodes' order the elimination of a tree of joints couples every node only to what it was coupled to
+    before (Baraff's linear-time ordering): elimination_pattern adds no block."""
+    from raybot_fmu.components import vehicle_file
+    from raybot_fmu.linalg import elimination_pattern
+    model = compile_model(vehicle_file(vehicle)[1] if vehicle.startswith("raybot") else load_vehicle(vehicle))
+    nodes, _, links, pattern = kernels._kkt_structure(model)
+    keys = {(k, kb) if k > kb else (kb, k) for k, pairs in links.items() for _, kb in pairs}
+    assert {(i, k) for k, later in enumerate(pattern) for i in later} == keys
+    assert elimination_pattern(len(nodes), keys) == pattern

@@ -95,38 +95,33 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     sx = lambda name, fn, sizes: sx_function(f"{name}_{tag}", fn, sizes)
     m_of = lambda c: with_constants(model, c, keep)
 
-    # -- the constraint system at a pose: errors, solver rows J, factor data, M^-1 J^T (sparse, packed)
+    # -- the constraint system at a pose: errors, solver rows J, the solver's data (kernels.factor; sparse, packed)
     def system_outputs(r, q, mask, c):
         m = m_of(c)
         err, J_all = kernels.system_rows(m, r.reshape(N, 3), q.reshape(N, 4))
         J = J_all[kernels.solver_rows(m)]
-        A, MinvJt = kernels.effective_mass(m, J, mask)
-        data = kernels.factor(m, A)
-        parts = [data] if isinstance(data, np.ndarray) else [x for pair in data for x in pair]
-        flat = np.concatenate([np.ravel(d) for d in parts] + [np.zeros(0, dtype=object)])
-        return err, J, flat, MinvJt
+        parts = kernels.factor(m, J, mask)
+        return err, J, parts, np.concatenate([np.ravel(d) for d in parts] + [np.zeros(0, dtype=object)])
 
     pr, pq, pm = (symbols(n, (k,))[1] for n, k in (("r", 3 * N), ("q", 4 * N), ("mask", ns)))
     pc = symbols("c", (n_c,))[1]
-    _, J0, data0, MinvJt0 = system_outputs(pr, pq, pm, pc)
-    keep_J, keep_data, keep_MinvJt = pattern(J0), pattern(data0), pattern(MinvJt0)
-    data_template = kernels.factor(model, np.zeros((ns, ns), dtype=object) + np.eye(ns))
+    _, J0, parts0, data0 = system_outputs(pr, pq, pm, pc)
+    keep_J, keep_data = pattern(J0), pattern(data0)
+    part_shapes = [np.shape(d) for d in parts0]
 
     def unpack_data(x):
-        flat = unpack(x, keep_data)
-        if model.method == "lgs":
-            return flat.reshape(ns, ns)
-        out, at = [], 0
-        for D, G in data_template:
-            out.append((flat[at:at + D.size].reshape(D.shape), flat[at + D.size:at + D.size + G.size].reshape(G.shape)))
-            at += D.size + G.size
+        flat, out, at = unpack(x, keep_data), [], 0
+        for shape in part_shapes:
+            size = int(np.prod(shape))
+            out.append(flat[at:at + size].reshape(shape))
+            at += size
         return out
 
     def packed_system(r, q, mask, c):
-        err, J, flat, MinvJt = system_outputs(r, q, mask, c)
-        return [column(err), pack(J, keep_J), pack(flat, keep_data), pack(MinvJt, keep_MinvJt)]
+        err, J, _, flat = system_outputs(r, q, mask, c)
+        return [column(err), pack(J, keep_J), pack(flat, keep_data)]
     system = sx("system", packed_system, [3 * N, 4 * N, ns, n_c])
-    nJ, nD, nM = int(keep_J.sum()), int(keep_data.sum()), int(keep_MinvJt.sum())
+    nJ, nD = int(keep_J.sum()), int(keep_data.sum())
 
     # -- start: the free momentum and M^-1 M_A nu
     def start_outputs(r, q, nu, w, e, h, c):
@@ -181,7 +176,7 @@ def step_function(model: MultibodyModel) -> casadi.Function:
         pp = pred.split(p["pred"])
         mask = np.concatenate([np.ones(nr), p["active"]]) if mask_from_state else plain_mask
         rows = np.concatenate([pp["err"], (pp["eta"][limited] - p["bound"]) * p["active"]]) if has_limits else pp["err"]
-        dlam = kernels.solve(model, unpack_data(data), -rows / h)
+        dlam = kernels.solve(model, unpack_data(data), -rows / h)[0]
         return [column(unpack(J, keep_J).T @ (dlam * mask))]
 
     solve_step = sx("solve", lambda s, J, data, h: impulse_update(s, J, data, h, False), [pos.size, nJ, nD, 1])
@@ -194,7 +189,7 @@ def step_function(model: MultibodyModel) -> casadi.Function:
         def limited_solve(s, r, q, c, h):
             p = pos.split(s)
             mask = np.concatenate([np.ones(nr), p["active"]])
-            _, J, flat, _ = system_outputs(r, q, mask, c)
+            _, J, _, flat = system_outputs(r, q, mask, c)
             return impulse_update(s, pack(J, keep_J), pack(flat, keep_data), h, True)
         with_limits = sx("solve_limits", limited_solve, [pos.size, 3 * N, 4 * N, n_c, 1])
         wrapped_plain = casadi.Function(f"plain_{tag}", [S, r0, q0, c, h, J0s, D0s],
@@ -228,14 +223,14 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     # -- the velocity stage at t + h
     vel = _Layout().add("nu", 6 * N).add("residual", 1).add("done", 1)
 
-    def velocity_pass(s, J, data, MinvJt, mask, c):
+    def velocity_pass(s, J, data, mask, c):
         v = vel.split(s)
-        J_, Minv = unpack(J, keep_J), unpack(MinvJt, keep_MinvJt)
-        nu = v["nu"] + Minv @ kernels.solve(model, unpack_data(data), -(J_ @ v["nu"]) * mask)
+        J_ = unpack(J, keep_J)
+        nu = v["nu"] + kernels.solve(model, unpack_data(data), -(J_ @ v["nu"]) * mask)[1]
         u = (J_ @ nu) * mask
         residual = _max_abs(u)
         return [casadi.vertcat(column(nu), residual, casadi.le(residual, m_of(c).velocity_tolerance.item()))]
-    velocity = repeat_until(f"velocity_{tag}", sx("velocity_pass", velocity_pass, [vel.size, nJ, nD, nM, ns, n_c]),
+    velocity = repeat_until(f"velocity_{tag}", sx("velocity_pass", velocity_pass, [vel.size, nJ, nD, ns, n_c]),
                             max(model.max_iterations - 1, 0), vel.parts["done"].start)
 
     # -- the whole step
@@ -274,12 +269,12 @@ def step_function(model: MultibodyModel) -> casadi.Function:
             mask_after = sx("stopped", stopped_mask, [pred.size, n_c])(fin["pred"], C)
         else:
             mask_after = casadi.DM(plain_mask)
-        err_after, J_after, D_after, M_after = system(r_new, q_new, mask_after, C)
+        err_after, J_after, D_after = system(r_new, q_new, mask_after, C)
         def velocity_check(nu_, J, mask, c):
             residual = _max_abs((unpack(J, keep_J) @ nu_) * mask)
             return [casadi.vertcat(column(nu_), residual, casadi.le(residual, m_of(c).velocity_tolerance.item()))]
         v_start = sx("velocity_start", velocity_check, [6 * N, nJ, ns, n_c])(nu_new, J_after, mask_after, C)
-        v_end = vel.split(velocity(v_start, J_after, D_after, M_after, mask_after, C))
+        v_end = vel.split(velocity(v_start, J_after, D_after, mask_after, C))
         nu_new, vel_res = v_end["nu"], v_end["residual"]
         pos_res = casadi.mmax(casadi.fabs(err_after)) if nr else casadi.MX(0.0)
         converged = casadi.logic_and(fin["done"], v_end["done"])

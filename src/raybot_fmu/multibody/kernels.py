@@ -26,7 +26,7 @@ from .joints import coordinates, effort_rows
 from .rigid_body import (advance_pose, cg_velocity, gravity_wrench, rotate_cg_momentum,
                          rotate_cg_momentum_jacobian)
 from ..compiled import compiled
-from ..linalg import cholesky, cholesky_solve, inverse
+from ..linalg import block_ldl, block_ldl_solve, elimination_pattern, inverse
 from ..spatial import cross, less, quat_exp, quat_to_R, where
 
 NEWTON_STEPS = 3  # simplified-Newton updates of the midpoint rate per predict call
@@ -149,14 +149,26 @@ def solver_rows(model):
     return np.concatenate([np.arange(model.constraints.n_rows), model.constraints.n_rows + np.flatnonzero(model.limited)])
 
 
+def _regularization(model, J, mask):
+    """(Jm, E): the rows J (m, 6 N) switched by mask (m,) (1 on, 0 off: Jm = diag(mask) J) and the diagonal E (m,) of
+    the system A = Jm M^-1 Jm^T + diag(E): 1e-10 (tr(Jm M^-1 Jm^T) / m_on + 1e-300) on the rows on, 1 on the rows off
+    (they decouple: their impulse stays 0); tr(Jm M^-1 Jm^T) = sum_n <M_n^-1, Jm_n^T Jm_n> over the bodies' columns."""
+    Jm = J * mask[:, None]
+    trace = 0.0
+    for n in range(model.n_bodies):
+        block = Jm[:, 6 * n:6 * n + 6]
+        trace = trace + np.sum(model.M_inv[n] * (block.T @ block))
+    on = sum(mask, 0.0)
+    eps = 1e-10 * (trace / where(less(on, 1.0), 1.0, on) + 1e-300)
+    return Jm, np.array([eps * on_i + (1.0 - on_i) for on_i in mask], dtype=object)
+
+
 def effective_mass(model, J, mask):
-    """A = J_m M^-1 J_m^T (m, m) and M^-1 J_m^T (6 N, m) of the rows J (m, 6 N) switched by mask (m,) (1 on, 0 off:
-    J_m = diag(mask) J), regularized by 1e-10 (tr A / m_on + 1e-300) on the diagonal of the rows on and made 1 on
-    the diagonal of the rows off (they decouple: their impulse stays 0). Products only over the bodies each pair
-    of rows shares (the world's columns are not in J)."""
+    """A = Jm M^-1 Jm^T + diag(E) (m, m) and M^-1 Jm^T (6 N, m) (_regularization's Jm, E). Products only over the
+    bodies each pair of rows shares (the world's columns are not in J)."""
     a, b = (x[solver_rows(model)] for x in row_bodies(model))
     N, m = model.n_bodies, len(J)
-    Jm = J * mask[:, None]
+    Jm, E = _regularization(model, J, mask)
     MinvJt = np.zeros((6 * N, m), dtype=object)
     A = np.zeros((m, m), dtype=object)
     for n in range(N):
@@ -166,11 +178,42 @@ def effective_mass(model, J, mask):
         block = Jm[rows, 6 * n:6 * n + 6]
         MinvJt[6 * n:6 * n + 6, rows] = model.M_inv[n] @ block.T
         A[np.ix_(rows, rows)] = A[np.ix_(rows, rows)] + block @ MinvJt[6 * n:6 * n + 6, rows]
-    on = sum(mask, 0.0)
-    eps = 1e-10 * (sum(A[i, i] for i in range(m)) / where(less(on, 1.0), 1.0, on) + 1e-300)
-    for i in range(m):
-        A[i, i] = A[i, i] + eps * mask[i] + (1.0 - mask[i])
-    return A, MinvJt
+    return A + np.diag(E), MinvJt
+
+
+def kkt_nodes(model):
+    """The nodes of the KKT matrix K = [[M, Jm^T], [Jm, -diag(E)]] of the solver rows in their elimination order:
+    ("body", n) and ("edge", rows) (the solver rows between one pair of bodies), ordered leaf first along a spanning
+    tree of the bodies (rooted at the world where a joint holds a body to it): each body, then the edge to its
+    parent, the root last; then the edges that close loops. In this order a tree eliminates without fill
+    (Baraff 1996, "Linear-time dynamics using Lagrange multipliers")."""
+    a, b = (x[solver_rows(model)] for x in row_bodies(model))
+    N = model.n_bodies
+    pairs = {}
+    for i, pair in enumerate(zip(np.minimum(a, b), np.maximum(a, b))):
+        pairs.setdefault(tuple(int(x) for x in pair), []).append(i)
+    neighbours = {n: [] for n in range(N + 1)}
+    for pair in pairs:
+        neighbours[pair[0]].append(pair)
+        neighbours[pair[1]].append(pair)
+    order, seen, tree = [], set(), set()
+
+    def visit(n, via):
+        seen.add(n)
+        for pair in neighbours[n]:
+            child = pair[0] if pair[1] == n else pair[1]
+            if child not in seen:
+                tree.add(pair)
+                visit(child, pair)
+        if n < N:
+            order.append(("body", n))
+        if via is not None:
+            order.append(("edge", np.array(pairs[via])))
+
+    for root in [N] + list(range(N)):
+        if root not in seen:
+            visit(root, None)
+    return order + [("edge", np.array(rows)) for pair, rows in pairs.items() if pair not in tree]
 
 
 def sequential_blocks(model):
@@ -181,29 +224,71 @@ def sequential_blocks(model):
     return [b for b in blocks if b.size] + limits
 
 
-def factor(model, A):
-    """The impulse solver's data for A: LGS, the Cholesky factor (linalg.cholesky); sequential, per block k the
-    inverse D_k^-1 of its diagonal block and G_k = D_k^-1 A_k (its rows of A)."""
+def _kkt_structure(model):
+    """The nodes (kkt_nodes), the sign of each pivot (+1 body, -1 edge) and, per edge node k, its bodies' nodes kb
+    with the key of their coupling block ((k, kb) or (kb, k), the later node first)."""
+    nodes = kkt_nodes(model)
+    a, b = (x[solver_rows(model)] for x in row_bodies(model))
+    where_body = {x: k for k, (kind, x) in enumerate(nodes) if kind == "body"}
+    signs = [1 if kind == "body" else -1 for kind, _ in nodes]
+    links = {k: [(n, where_body[n]) for n in sorted({int(a[x[0]]), int(b[x[0]])} - {model.n_bodies})]
+             for k, (kind, x) in enumerate(nodes) if kind == "edge"}
+    keys = [(k, kb) if k > kb else (kb, k) for k, pairs in links.items() for _, kb in pairs]
+    return nodes, signs, links, elimination_pattern(len(nodes), keys)
+
+
+def factor(model, J, mask):
+    """The impulse solver's data for the rows J (m, 6 N) switched by mask (m,), as a list of arrays. LGS: the block
+    LDL^T factor (linalg.block_ldl) of the KKT matrix [[M, Jm^T], [Jm, -diag(E)]] (_regularization) in kkt_nodes'
+    order — M_n = M_RB,n + M_A,n for a body, -diag(E) for an edge, Jm[rows, body n's columns] between an edge and
+    its bodies — per node its L_k, then its W_i (the later nodes of linalg.elimination_pattern). Sequential: per
+    block k of sequential_blocks the inverse D_k^-1 of its diagonal block of A = Jm M^-1 Jm^T + diag(E) and
+    G_k = D_k^-1 A_k (its rows of A), then M^-1 Jm^T (effective_mass)."""
     if model.method == "lgs":
-        return cholesky(A)
+        nodes, signs, links, _ = _kkt_structure(model)
+        Jm, E = _regularization(model, J, mask)
+        diagonal = [model.M_rb[x] + model.M_a[x] if kind == "body" else -np.diag(E[x]) for kind, x in nodes]
+        coupling = {}
+        for k, pairs in links.items():
+            rows = nodes[k][1]
+            for n, kb in pairs:
+                block = Jm[np.ix_(rows, np.arange(6 * n, 6 * n + 6))]
+                coupling[(k, kb) if k > kb else (kb, k)] = block if k > kb else block.T
+        L, W = block_ldl(diagonal, coupling, signs)
+        return [x for k in range(len(L)) for x in [L[k], *W[k].values()]]
+    A, MinvJt = effective_mass(model, J, mask)
     out = []
     for k in sequential_blocks(model):
         D_inv, _ = inverse(A[np.ix_(k, k)])
-        out.append((D_inv, D_inv @ A[k]))
-    return out
+        out += [D_inv, D_inv @ A[k]]
+    return out + [MinvJt]
 
 
 def solve(model, data, rhs):
-    """dlambda with A dlambda = rhs (LGS: the factor's two substitutions), or one symmetric block Gauss-Seidel
-    sweep from zero over the joints forward then backward (sequential): x_k += D_k^-1 rhs_k - G_k x."""
+    """(dlambda, M^-1 Jm^T dlambda) for A dlambda = rhs with `factor`'s data. LGS: the KKT solve
+    K (dnu, -dlambda) = (0, rhs) (linalg.block_ldl_solve). Sequential: one symmetric block Gauss-Seidel sweep from
+    zero over the joints forward then backward, x_k += D_k^-1 rhs_k - G_k x."""
     if model.method == "lgs":
-        return cholesky_solve(data, rhs)
-    blocks = sequential_blocks(model)
+        nodes, signs, _, pattern = _kkt_structure(model)
+        L, W, at = [], [], 0
+        for later in pattern:
+            L.append(data[at])
+            W.append(dict(zip(later, data[at + 1:at + 1 + len(later)])))
+            at += 1 + len(later)
+        z = block_ldl_solve(L, W, signs, [np.zeros(6) if kind == "body" else rhs[x] for kind, x in nodes])
+        dlam = np.zeros(len(rhs), dtype=object)
+        dnu = np.zeros(6 * model.n_bodies, dtype=object)
+        for (kind, x), part in zip(nodes, z):
+            if kind == "body":
+                dnu[6 * x:6 * x + 6] = part
+            else:
+                dlam[x] = -part
+        return dlam, dnu
     x = np.zeros(len(rhs), dtype=object)
-    sweep = list(zip(blocks, data))
+    sweep = list(zip(sequential_blocks(model), zip(data[:-1:2], data[1:-1:2])))
     for k, (D_inv, G) in sweep + sweep[::-1]:
         x[k] = x[k] + D_inv @ rhs[k] - G @ x
-    return x
+    return x, data[-1] @ x
 
 
 class Kernels:
