@@ -54,7 +54,7 @@ from .errors import RaybotError
 # per-call notice on the user's terminal).
 casadi.GlobalOptions.setNumpyMode(-1)
 
-C_FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
+C_FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
 STATUS_OK, STATUS_NOT_CONVERGED = 0, 1
 
 
@@ -237,29 +237,21 @@ def sx_function(name: str, fn, sizes, n_out: int | None = None) -> casadi.Functi
 
 
 def repeat_until(name: str, body: casadi.Function, times: int, flag: int) -> casadi.Function:
-    """(s, k...) -> s after `times` applications of body(s, k...) -> s, each skipped once s[flag] is 1:
-    an iteration with early exit as one graph (CasADi's conditional evaluates only the branch taken). The
-    passes are grouped in blocks of ~sqrt(times), each skipped whole once done, so that an early exit copies
-    s about 2 sqrt(times) times rather than `times` times."""
+    """(s, k...) -> s after at most `times` applications of body(s, k...) -> s, stopping once s[flag] is 1: an
+    iteration with early exit as one graph of nested conditionals (CasADi's conditional evaluates only the branch
+    taken). Level j (j passes left) hands s on unchanged once it is done, else applies body and passes the result
+    to level j - 1 — so an exit after n passes copies s about n + 2 times, whatever `times` is."""
     s = casadi.MX.sym("s", body.numel_in(0))
     k = [casadi.MX.sym(f"k{i}", body.numel_in(i)) for i in range(1, body.n_in())]
+    if not times:
+        return casadi.Function(name, [s, *k], [s])
     skip = casadi.Function(f"{name}_skip", [s, *k], [s])
-
-    def chain(label, step, n):
-        guarded = casadi.Function.conditional(f"{label}_pass", [step], skip)
-        out = s
-        for _ in range(n):
-            out = guarded(out[flag], out, *k)
-        return casadi.Function(label, [s, *k], [out])
-
-    size = max(1, math.isqrt(max(times - 1, 0)) + 1)
-    full, rest = divmod(times, size)
-    out = s
-    for label, step, n in ((f"{name}_block", chain(f"{name}_in", body, size), full),
-                           (f"{name}_rest", body, rest)):
-        if n:
-            out = chain(label, step, n)(out, *k)
-    return casadi.Function(name, [s, *k], [out])
+    after = body(s, *k)
+    level = casadi.Function.conditional(f"{name}_1", [body], skip)  # (done, s, k...): s if done, else a pass
+    for j in range(2, times + 1):
+        go = casadi.Function(f"{name}_go{j}", [s, *k], [level(after[flag], after, *k)])  # a pass, then level j - 1
+        level = casadi.Function.conditional(f"{name}_{j}", [go], skip)
+    return casadi.Function(name, [s, *k], [level(s[flag], s, *k)])
 
 
 # --- a component's whole step ------------------------------------------------------------------------
