@@ -11,7 +11,7 @@ Per step of size h, with the generalized forces F (external + gravity + joint ef
    free system exactly (joint impulses are equal and opposite at a common point).
 2. Position stage: impulses lambda are iterated until the joint errors C predicted at t + h under the
    motion nu+ are below the position tolerance (LGS: all rows solved together,
-   h J M^-1 J^T dlambda = -C; sequential: one symmetric block Gauss-Seidel sweep over the joints per
+   h J M^-1 J^T dlambda = -C, by the KKT factor of kernels.factor; sequential: one symmetric block Gauss-Seidel sweep over the joints per
    iteration). A joint limit that the prediction passes becomes a row of its own (eta = its bound)
    for the rest of the step.
 3. Positions advance with nu+ (rigid_body.advance_pose) — the same map the prediction used, so the
