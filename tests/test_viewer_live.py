@@ -14,7 +14,7 @@ pytest.importorskip("viser", reason="the viewer's optional extra 'view' is not i
 from raybot_fmu.cli import main  # noqa: E402
 from raybot_fmu.system import compile_system, simulate_system  # noqa: E402
 from raybot_fmu.vehicle import load_vehicle  # noqa: E402
-from raybot_fmu.viewer.browser import find_chromium, headless_client, look, render  # noqa: E402
+from raybot_fmu.viewer.browser import find_chromium, headless_client, look, remove_stale_profiles, render  # noqa: E402
 from raybot_fmu.viewer.live import LiveStream  # noqa: E402
 from viewer_camera import FOV, HEIGHT, WIDTH, camera, drawn_centroid, project  # noqa: E402
 
@@ -78,3 +78,64 @@ def test_view_of_a_missing_file_or_one_without_poses_is_one_line_exit_2(tmp_path
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no body pose columns" in err and str(no_poses) in err, err
     assert not (tmp_path / "movie").exists()
+
+
+def _descendants(pid: int) -> set[int]:
+    """The process ids below `pid` (children, their children, ...), read from /proc."""
+    parents = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            parents[int(stat.parent.name)] = int(fields[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def _running(pids: set[int]) -> set[int]:
+    """Those of `pids` still running (zombies, which only wait to be reaped, do not count)."""
+    alive = set()
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z":
+                alive.add(pid)
+    return alive
+
+
+@pytest.mark.skipif(find_chromium() is None, reason="no Chromium browser installed (apt-get install chromium)")
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process tree from /proc (Linux)")
+def test_the_headless_browser_dies_with_a_process_killed_by_a_signal_and_its_profile_is_removed_later():
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    child = subprocess.Popen([sys.executable, "-c", (
+        "import time\n"
+        "from raybot_fmu.viewer.browser import headless_client\n"
+        "from raybot_fmu.viewer.replay import start_server\n"
+        "with headless_client(start_server(0)):\n"
+        "    print('connected', flush=True)\n"
+        "    time.sleep(600)\n")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "connected"
+        browser = _descendants(child.pid)
+        assert browser, "the child started no browser process"
+        main_browser = min(browser)  # the first one started; its profile flag names the folder
+        flags = Path(f"/proc/{main_browser}/cmdline").read_text().split("\0")
+        profile = Path(next(f for f in flags if f.startswith("--user-data-dir=")).split("=", 1)[1])
+        assert profile.is_dir()
+        child.send_signal(signal.SIGKILL)  # no finally, no atexit: only the kernel can end the browser now
+        child.wait(10)
+        deadline = time.monotonic() + 30.0
+        while _running(browser) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        survivors = _running(browser)
+    finally:
+        child.kill()
+    assert not survivors, f"browser processes {sorted(survivors)} outlived their killed parent"
+    assert profile.is_dir()  # nobody removed it: its owner was killed
+    remove_stale_profiles()  # what the next headless_client does first
+    assert not profile.exists()

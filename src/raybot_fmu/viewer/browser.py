@@ -2,15 +2,25 @@
 
 The camera is set from Python: `look(client, position, target, fov)` puts it at `position` (inertial, m) looking at
 `target`, Z up, vertical field of view `fov` [rad]; `render` returns the client's (H, W, 3) RGB frame.
+The browser is the child of the calling thread and ends with it (Linux PR_SET_PDEATHSIG), also when the
+process is killed by a signal and no `finally` runs; its own child processes end when it does. Its profile
+folder (a temporary folder named after the owning process) is removed at the end, or, when that process was
+killed, by the next headless_client of any process.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
+import os
 import shutil
+import signal
 import subprocess
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -19,11 +29,37 @@ from ..errors import RaybotError
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 WINDOW = (1280, 960)  # the browser's window: every render must fit in it
 CONNECT_TIMEOUT = 90.0  # s for the browser to start and open the scene (first start compiles its shaders)
+PROFILE_PREFIX = "raybot_chromium_"  # + "<owner pid>_": the browser's profile folder in the temporary folder
+PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h): the signal a process gets when its parent thread ends
 
 
 def find_chromium() -> str | None:
     """The path of a Chromium-family browser on the PATH, else None."""
     return next((path for path in map(shutil.which, BROWSERS) if path), None)
+
+
+def _die_with_parent() -> None:
+    """In the forked child before exec: ask the kernel for SIGKILL when the parent thread ends (Linux only)."""
+    if ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_profiles() -> None:
+    """Remove the profile folders left by processes that were killed while their browser ran."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{PROFILE_PREFIX}*_*"):
+        owner = folder.name.removeprefix(PROFILE_PREFIX).split("_")[0]
+        if owner.isdigit() and not _running(int(owner)):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -34,12 +70,14 @@ def headless_client(server):
         raise RaybotError(f"no Chromium browser on the PATH (looked for {', '.join(BROWSERS)}): headless rendering "
                           "needs one (Debian: apt-get install chromium)")
     before = set(server.get_clients())
-    with tempfile.TemporaryDirectory(prefix="raybot_chromium_") as profile:
+    remove_stale_profiles()
+    with tempfile.TemporaryDirectory(prefix=f"{PROFILE_PREFIX}{os.getpid()}_") as profile:
         process = subprocess.Popen(
             [browser, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
              "--disable-gpu-sandbox", "--no-first-run", "--mute-audio", f"--user-data-dir={profile}",
              f"--window-size={WINDOW[0]},{WINDOW[1]}", f"http://127.0.0.1:{server.get_port()}"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         try:
             deadline = time.monotonic() + CONNECT_TIMEOUT
             while not set(server.get_clients()) - before:
