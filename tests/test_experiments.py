@@ -113,3 +113,18 @@ def test_dive_schedule_steps_depth_ref_from_the_vehicle_default_and_back():
     base[REF["depth_ref"]] = 0.3
     refs = schedule("dive", base, 30.0)
     assert [refs(t)[REF["depth_ref"]] for t in (0.0, 6.0, 17.9, 18.0)] == pytest.approx([0.3, 0.6, 0.6, 0.3])
+
+
+def test_maneuver_csv_holds_every_body_pose_which_the_viewer_reads(tmp_path):
+    from raybot_fmu.experiments.maneuvers import write_maneuvers
+    from raybot_fmu.viewer.recording import read_recording
+
+    (turn,) = run_maneuvers(None, duration=0.2, dt=2.5e-3, names=("turn",), jobs=1)
+    csv, _ = write_maneuvers([turn], tmp_path)
+    recording = read_recording(csv)
+    spec = load_vehicle("raybot_full")
+    assert recording.bodies == tuple(b.name for b in spec.bodies)
+    assert np.allclose(recording.r, turn["r"], atol=1e-5) and np.allclose(recording.q, turn["q"], atol=1e-5)
+    root = recording.bodies.index(spec.root or spec.bodies[0].name)
+    assert np.array_equal(recording.signals["x"], recording.r[:, root, 0])  # the root's columns, as before
+    assert np.ptp(recording.r[:, recording.bodies.index("tail2"), 1]) > 1e-3  # the tail moves sideways

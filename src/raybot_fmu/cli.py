@@ -17,7 +17,7 @@ from .errors import RaybotError
 
 def _run(args) -> int:
     """Simulate a vehicle monolithically (no FMI), print a summary, write a CSV and a plot."""
-    from .system import compile_system, simulate_system
+    from .system import compile_system, pose_columns, simulate_system
     from .vehicle import load_vehicle
     from .plots import plot_run
 
@@ -36,16 +36,8 @@ def _run(args) -> int:
         wall = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / "run.csv"
-    columns, names = [out["time"]], ["time"]
-    for i, body in enumerate(model.body.body_names):
-        for key, labels in (("r", ("x", "y", "z")), ("q", ("qw", "qx", "qy", "qz"))):
-            for k, label in enumerate(labels):
-                columns.append(out[key][:, i, k])
-                names.append(f"{body}.{label}")
-    for k, coord in enumerate(model.body.coordinate_names):
-        columns.append(out["eta"][:, k])
-        names.append(f"{coord}.angle")
-    np.savetxt(csv, np.column_stack(columns), delimiter=",", header=",".join(names), comments="")
+    columns = pose_columns(model.body.body_names, model.body.coordinate_names, out)
+    np.savetxt(csv, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="")
     png = plot_run(out, model, args.out / "run.png")
     print(f"{spec.name}: {len(model.body.body_names)} bodies, {len(model.body.joint_names)} joints, "
           f"simulated {args.stop_time:g} s at dt = {dt:g} s in {wall:.2f} s "

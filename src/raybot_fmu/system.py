@@ -164,3 +164,15 @@ def simulate_system(model: SystemModel, t_end: float, dt: float | None = None, r
     result = {k: np.array(v) for k, v in out.items()}
     result.update(unconverged_steps=unconverged, worst_residual=worst, worst_time=worst_time)
     return result
+
+
+def pose_columns(body_names, coordinate_names, out) -> dict[str, np.ndarray]:
+    """simulate_system's samples `out` as named columns: time; per body <body>.x, .y, .z (origin, inertial, m) and
+    .qw, .qx, .qy, .qz (body to inertial); per joint coordinate <coordinate>.angle -- the `run` CSV's naming, which
+    the viewer reads (viewer/recording.py)."""
+    columns = {"time": out["time"]}
+    for i, body in enumerate(body_names):
+        for key, labels in (("r", ("x", "y", "z")), ("q", ("qw", "qx", "qy", "qz"))):
+            columns.update({f"{body}.{label}": out[key][:, i, k] for k, label in enumerate(labels)})
+    columns.update({f"{coordinate}.angle": out["eta"][:, k] for k, coordinate in enumerate(coordinate_names)})
+    return columns

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..controller import REFERENCE_NAMES
 from ..spatial import quat_to_euler
-from ..system import compile_system, default_references, simulate_system
+from ..system import compile_system, default_references, pose_columns, simulate_system
 from ..study.engine import Run, run_local
 from ..vehicle import as_spec
 from ..vehicle.overrides import read_document
@@ -66,7 +66,8 @@ def maneuver(spec, name: str = "straight", duration: float = 15.0, step_size: fl
     end = out["r"][-1, model.root]
     metrics = dict(zip(METRICS, (float(end[0]), float(end[1]), float(-end[2]), float(rpy[-1, 2] - rpy[0, 2]))))
     return metrics, {"time": out["time"], "position": out["r"][:, model.root], "rpy": rpy, "eta": out["eta"],
-                     "coordinates": np.array(model.body.coordinate_names)}
+                     "coordinates": np.array(model.body.coordinate_names), "r": out["r"], "q": out["q"],
+                     "bodies": np.array(model.body.body_names)}
 
 
 def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None, names=MANEUVERS, jobs=None,
@@ -81,15 +82,20 @@ def run_maneuvers(vehicle=None, duration: float = 15.0, dt: float | None = None,
 
 
 def write_maneuvers(results, out_dir: Path) -> list[Path]:
-    """Per manoeuvre: DIR/maneuver_<name>.csv (time, x, y, z, roll, pitch, yaw, joint coordinates) and .png."""
+    """Per manoeuvre: DIR/maneuver_<name>.csv (time; the root body's x, y, z and roll, pitch, yaw in degrees;
+    every body's pose and the joint coordinates in `run`'s naming, system.pose_columns, which `raybot-fmu view` and
+    `movie` read) and .png."""
     from ..plots import plot_maneuver
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for res in results:
         csv = out_dir / f"maneuver_{res['name']}.csv"
-        header = ["time", "x", "y", "z", "roll_deg", "pitch_deg", "yaw_deg"] + [f"{c}.angle" for c in res["coordinates"]]
-        table = np.column_stack([res["time"], res["position"], res["rpy"], res["eta"]])
-        np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.6g")
+        root = np.column_stack([res["position"], res["rpy"]])
+        columns = pose_columns(res["bodies"], res["coordinates"], res)
+        columns = {"time": columns.pop("time"),
+                   **dict(zip(("x", "y", "z", "roll_deg", "pitch_deg", "yaw_deg"), root.T)), **columns}
+        np.savetxt(csv, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns),
+                   comments="", fmt="%.6g")
         written += [csv, plot_maneuver(res, out_dir / f"maneuver_{res['name']}.png", Path(res["vehicle"]).stem)]
     return written
