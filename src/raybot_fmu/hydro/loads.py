@@ -34,6 +34,11 @@ from .reactive import trailing_edge_force
 from .unsteady import advance_lags, circulatory_force
 
 NO_LOADS = BodyHydroSpec(buoyancy=False, added_mass=False, drag=False, lift=False, froude_krylov=False)
+# the parts of a body's fluid force F that `loads` also returns, each (N, 3) in the body frame; they sum to F
+LOAD_PARTS = (("buoyancy", "buoyancy (hydrostatic, surface cut; + Froude-Krylov of an accelerating current)"),
+              ("added_mass", "added-mass force -C_A(nu_r) nu_r + M_A nu_c_dot (no -M_A nu_dot)"),
+              ("drag", "drag"), ("lift", "lift/normal and tangential force of the lifting surface"),
+              ("reactive", "reactive thrust of the shedding trailing edge"))
 
 
 @dataclass(frozen=True)
@@ -189,8 +194,16 @@ def _to_body(q, u):
     return u - 2.0 * w * pu + 2.0 * cross(p, pu)
 
 
+def load_parts(model: HydroModel) -> tuple[tuple[int, str], ...]:
+    """(body index, part of LOAD_PARTS) of every part a body can have: buoyancy, added mass and drag of a body with
+    a [body.hydro] section, lift of a lifting surface, reactive thrust of a shedding trailing edge."""
+    return tuple((i, kind) for i, b in enumerate(model.spec.bodies) if b.hydro is not None for kind, _ in LOAD_PARTS
+                 if (kind != "lift" or i in model.lift_bodies) and (kind != "reactive" or i in model.reactive_bodies))
+
+
 def loads(model: HydroModel, t, r, q, v, w, lag, dt):
-    """All fluid loads (N, 6) [force; moment about the origin], body frame, and the lag states (N, 2) after dt.
+    """All fluid loads (N, 6) [force; moment about the origin], body frame, the lag states (N, 2) after dt, and the
+    force's parts {LOAD_PARTS name: (N, 3)}, body frame, summing to the force.
 
     t, dt (1,); r (N, 3), q (N, 4) (zero -> identity), v, w (N, 3), lag (N, 2): checked inputs. Written once
     for numpy and traced symbols (also the model's coefficients): evaluated compiled (step_functions).
@@ -215,9 +228,11 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt):
         current = (model.added_mass[:, :, :3] @ (a_b - cross(w, v_c))[..., None])[..., 0]
     else:
         current = 0.0
-    total = np.concatenate([force, cross(r_B, force)], axis=-1) + current
-    total -= added_mass_coriolis(model.added_mass, nu_r)
-    total += drag_wrench(model.drag_linear, model.drag_quadratic, model.drag_transform, nu_r)
+    added = current - added_mass_coriolis(model.added_mass, nu_r)
+    drag = drag_wrench(model.drag_linear, model.drag_quadratic, model.drag_transform, nu_r)
+    total = np.concatenate([force, cross(r_B, force)], axis=-1) + added + drag
+    parts = {"buoyancy": force, "added_mass": added[:, :3], "drag": drag[:, :3], "lift": np.zeros_like(force),
+             "reactive": np.zeros_like(force)}
 
     if len(model.lift_bodies):
         i = model.lift_bodies
@@ -250,31 +265,34 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt):
                           model.tangential_c0, model.stall_angle, model.suction_efficiency)
         total[i, :3] += f_cs
         total[i, 3:] += cross(r_cp, f_cs)
+        parts["lift"][i] = f_cs
     if len(model.reactive_bodies):
         k = model.reactive_bodies
         f_te = trailing_edge_force(model.edge_added_mass, (model.edge_transform @ nu_r[k][..., None])[..., 0],
                                    model.edge_tangent, model.edge_normal)
         total[k, :3] += f_te
         total[k, 3:] += cross(model.edge_point, f_te)
-    return total, lag
+        parts["reactive"][k] = f_te
+    return total, lag, parts
 
 
 def step_functions(spec, time_step: float, start=None):
     """The hydro loads' StepFunctions: x = (t, the Jones lag states (N, 2)), u = every body's r, q, v, w (N, 13),
-    y = every body's wrench (N, 6), p = `parameters(spec)`; h_max = the vehicle's time step with unsteady
+    y = every body's wrench (N, 6), then the force parts of `load_parts` (3 each), p = `parameters(spec)`; h_max = the vehicle's time step with unsteady
     lift (the lag states), else inf (memoryless loads); y0 = the loads at `start` (default zeros), t = 0."""
     model = compile_hydro(spec)
     spec = model.spec  # its [body.hydro] sections completed
     table = parameters(spec)
     n = len(model.names)
     start = np.zeros(n * 13) if start is None else np.asarray(start, dtype=float).ravel()
+    shown = load_parts(model)
 
     def evaluate(p, x, u, h):
         traced = compile_hydro(with_parameters(spec, dict(zip((q.name for q in table), p))))
         u = np.reshape(u, (n, 13))
         t, dt = array_of([x[0]]), array_of([h])
-        total, lag = loads(traced, t, u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], np.reshape(x[1:], (n, 2)), dt)
-        return [x[0] + h, *np.ravel(lag)], np.ravel(total)
+        total, lag, parts = loads(traced, t, u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], np.reshape(x[1:], (n, 2)), dt)
+        return [x[0] + h, *np.ravel(lag)], [*np.ravel(total), *(f for i, kind in shown for f in parts[kind][i])]
 
     def configure(p):
         x0 = np.zeros(1 + 2 * n)
@@ -324,4 +342,4 @@ def fluid_wrenches(model: HydroModel, t: float, r, q, v, w, filter_state: Filter
         p[index[index >= 0]] *= area_scale[index >= 0, 0]
     x, y, _ = _compiled_step(model)(np.concatenate([[t], filter_state.lag.ravel()]),
                                     np.hstack([r, q, v, w]).ravel(), p, dt)
-    return y.reshape(n, 6).copy(), FilterState(x[1:].reshape(n, 2).copy())
+    return y[:6 * n].reshape(n, 6).copy(), FilterState(x[1:].reshape(n, 2).copy())
