@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import RaybotError
 from .browser import headless_client, look, render
+from .forces import KINDS
 from .recording import read_recording
 from .replay import recording_vehicle, scene_for, show_sample, start_server, stop_server
 
@@ -32,8 +33,10 @@ def frame_indices(recording, fps: float, speed: float) -> list[int]:
 
 
 def write_movie(results: Path, out_dir: Path, fmt: str = "mp4", *, vehicle: str | None = None, fps: float = 25.0,
-                speed: float = 1.0, width: int = 960, height: int = 720, progress: bool = False) -> Path:
-    """Render the run of `results` to out_dir/<stem>.<fmt>; returns the path."""
+                speed: float = 1.0, width: int = 960, height: int = 720, progress: bool = False,
+                forces=("total",)) -> Path:
+    """Render the run of `results` to out_dir/<stem>.<fmt>, drawing the force kinds `forces` it records
+    (viewer/forces.py); returns the path."""
     import imageio.v2 as imageio
 
     for option, value in (("--fps", fps), ("--speed", speed)):
@@ -48,7 +51,7 @@ def write_movie(results: Path, out_dir: Path, fmt: str = "mp4", *, vehicle: str 
     path = out_dir / f"{Path(results).stem}.{fmt}"
     server = start_server(0)
     try:
-        scene = scene_for(server, recording, spec)
+        scene = scene_for(server, recording, spec, shown=forces)
         with headless_client(server) as client:
             if fmt == "png":
                 show_sample(scene, recording, int(frames[0]))
@@ -82,6 +85,15 @@ def _pixels(text: str) -> int:
     return value
 
 
+def _kinds(text: str) -> tuple[str, ...]:
+    kinds = () if text == "none" else tuple(filter(None, text.split(",")))
+    unknown = [k for k in kinds if k not in {k.name for k in KINDS}]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown force kind '{unknown[0]}' (known: "
+                                         f"{', '.join(k.name for k in KINDS)}, or none)")
+    return kinds
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("results", type=Path, help="a results CSV of run, swim or simulate (or fmpy's simulate_ssp)")
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder (default ./out)")
@@ -94,6 +106,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per movie second (default 1)")
     parser.add_argument("--width", type=_pixels, default=960, help="frame width [px] (default 960)")
     parser.add_argument("--height", type=_pixels, default=720, help="frame height [px] (default 720)")
+    parser.add_argument("--forces", type=_kinds, default=("total",),
+                        help="force arrows drawn where the CSV has them: comma-separated kinds of "
+                             f"{', '.join(k.name for k in KINDS)}, or none (default total)")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                         help="frame counter (default: when stdout is a terminal)")
 
@@ -101,6 +116,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     progress = sys.stdout.isatty() if args.progress is None else args.progress
     path = write_movie(args.results, args.out, args.format, vehicle=args.vehicle, fps=args.fps, speed=args.speed,
-                       width=args.width, height=args.height, progress=progress)
+                       width=args.width, height=args.height, progress=progress, forces=args.forces)
     print(f"wrote {path}")
     return 0

@@ -1,12 +1,13 @@
-"""A run to replay: body poses (and fluid forces where recorded) read from any of the project's CSVs.
+"""A run to replay: body poses and every column (forces where recorded: viewer/forces.py) from any of the project's
+CSVs.
 
 Three column namings are understood, one reader for all:
 - `run` (monolithic): `<body>.x, .y, .z, .qw, .qx, .qy, .qz`;
 - our FMI master (`simulate`, `swim`) and fmpy's `simulate_ssp`: the SSP's `<component>.<connector>` names,
-  `dynamics.<body>.r[1..3]`, `dynamics.<body>.q[1..4]`, and the hydro FMU's `hydro.<body>.F[1..3]`;
+  `dynamics.<body>.r[1..3]`, `dynamics.<body>.q[1..4]`;
 - one component's own variable names (a libcosim file observer of the dynamics FMU): `<body>.r[1..3]`, ...
 Positions are of the body origin in the inertial frame (Z up, surface z = 0); quaternions (w, x, y, z), body to
-inertial; forces in the body frame (docs/fmu-ports.md).
+inertial (docs/fmu-ports.md).
 """
 
 from __future__ import annotations
@@ -24,20 +25,18 @@ POSE_NAMINGS = (  # (position columns, quaternion columns) of a body b, in the o
     tuple(tuple(f"dynamics.{{b}}.{v}[{k}]" for k in ks) for v, ks in (("r", (1, 2, 3)), ("q", (1, 2, 3, 4)))),
     tuple(tuple(f"{{b}}.{v}[{k}]" for k in ks) for v, ks in (("r", (1, 2, 3)), ("q", (1, 2, 3, 4)))),
 )
-FORCE_COLUMNS = ("hydro.{b}.F[1]", "hydro.{b}.F[2]", "hydro.{b}.F[3]")
 
 
 @dataclass(frozen=True)
 class Recording:
-    """Samples of a run: time (n,), r (n, bodies, 3) inertial, q (n, bodies, 4), forces (n, bodies, 3) in the body
-    frames or None, and every column by name (`signals`, for the plots)."""
+    """Samples of a run: time (n,), r (n, bodies, 3) inertial, q (n, bodies, 4), and every column by name
+    (`signals`: the plots, the forces)."""
 
     source: str
     time: np.ndarray
     bodies: tuple[str, ...]
     r: np.ndarray
     q: np.ndarray
-    forces: np.ndarray | None = None
     signals: dict[str, np.ndarray] = field(default_factory=dict)
 
     def index_at(self, t: float) -> int:
@@ -105,7 +104,4 @@ def read_recording(path: Path) -> Recording:
     q = poses[:, :, 3:]
     norm = np.linalg.norm(q, axis=2, keepdims=True)
     q = np.where(norm > 0, q / np.where(norm > 0, norm, 1.0), np.array([1.0, 0.0, 0.0, 0.0]))  # an all-zero start
-    force_names = [[c.format(b=b) for c in FORCE_COLUMNS] for b in bodies]
-    forces = (np.stack([np.column_stack([column[c] for c in cols]) for cols in force_names], axis=1)
-              if all(c in column for cols in force_names for c in cols) else None)
-    return Recording(str(path), column["time"], tuple(bodies), poses[:, :, :3], q, forces, column)
+    return Recording(str(path), column["time"], tuple(bodies), poses[:, :, :3], q, column)

@@ -11,7 +11,8 @@ import numpy as np
 
 from ..errors import RaybotError
 from .recording import Recording, read_recording
-from .scene import VehicleScene
+from .forces import KINDS, recorded_arrows
+from .scene import FORCE_LENGTH, VehicleScene, body_shape, shape_centres
 
 FRAME_RATE = 30.0  # Hz of the playback loop
 
@@ -71,19 +72,28 @@ def stop_server(server) -> None:
         server.stop()
 
 
-def scene_for(server, recording: Recording, spec, *, flat: bool = False) -> VehicleScene:
-    """The vehicle's scene for `recording`, spanning its trajectory, at its first sample."""
+def scene_for(server, recording: Recording, spec, *, flat: bool = False, shown=("total",)) -> VehicleScene:
+    """The vehicle's scene for `recording`, spanning its trajectory, at its first sample; the force kinds it records
+    (viewer/forces.py, none when `flat`), those in `shown` visible. Its arrows are kept on it (`recorded`)."""
     root = recording.bodies.index(spec.root) if spec.root in recording.bodies else 0
     extent = (recording.r.min(axis=(0, 1)), recording.r.max(axis=(0, 1)))
+    centres = shape_centres([body_shape(spec, b) for b in recording.bodies], recording.r, recording.q)
+    arrows = {} if flat else recorded_arrows(recording, spec, centres)
     scene = VehicleScene(server, spec, recording.bodies, trail=None if flat else recording.r[:, root], extent=extent,
-                         flat=flat, forces=None if recording.forces is None or flat else
-                         float(np.linalg.norm(recording.forces, axis=2).max()) or None)
+                         flat=flat, forces={k: (a.starts.shape[1], a.largest) for k, a in arrows.items()}, shown=shown)
+    scene.recorded = arrows
     show_sample(scene, recording, 0)
     return scene
 
 
 def show_sample(scene: VehicleScene, recording: Recording, k: int) -> None:
-    scene.show(recording.r[k], recording.q[k], None if recording.forces is None else recording.forces[k])
+    scene.show(recording.r[k], recording.q[k], {kind: (a.starts[k], a.vectors[k]) for kind, a in scene.recorded.items()})
+
+
+def force_legend(scene: VehicleScene) -> str:
+    """Markdown: one line per force kind drawn, its colour's square, what it is, and its scale."""
+    return "\n\n".join(f"{k.swatch} **{k.name}**: {k.label}, {FORCE_LENGTH:g} m = {FORCE_LENGTH / scene.force_scale[k.name]:.3g} N"
+                        for k in KINDS if k.name in scene.arrows)
 
 
 class Replay:
@@ -99,9 +109,13 @@ class Replay:
         self.speed = gui.add_number("speed", initial_value=1.0, min=0.01, max=100.0, step=0.1)
         frames = gui.add_checkbox("body frames", initial_value=False)
         frames.on_update(lambda _: self.scene.show_frames(frames.value))
-        if self.scene.arrows is not None:
-            forces = gui.add_checkbox("fluid forces", initial_value=True)
-            forces.on_update(lambda _: setattr(self.scene.arrows, "visible", forces.value))
+        self.force_boxes = {}  # kind -> its checkbox
+        if self.scene.arrows:
+            with gui.add_folder("forces"):
+                gui.add_markdown(force_legend(self.scene))
+                for kind, arrows in self.scene.arrows.items():
+                    box = self.force_boxes[kind] = gui.add_checkbox(kind, initial_value=arrows.visible)
+                    box.on_update(lambda event, arrows=arrows: setattr(arrows, "visible", event.target.value))
         names = [n for n in recording.signals if n != "time"]
         self.signal = gui.add_dropdown("plot", options=names, initial_value=names[0])
         self.plot = gui.add_uplot(self._plot_data(), ({"label": "time [s]"}, {"label": "value", "stroke": "blue"},

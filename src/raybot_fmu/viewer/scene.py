@@ -1,5 +1,6 @@
 """The 3D scene of a vehicle in viser: its bodies' shapes, the free surface z = 0, a ground grid, the root's trail,
-body frames and fluid-force arrows on demand; `show(r, q, forces)` moves everything to one sample.
+body frames and force arrows of each kind (viewer/forces.py) on demand; `show(r, q, arrows)` moves everything
+to one sample.
 
 Inertial frame Z up, surface at z = 0 (docs/multibody.md); a body's mesh is in its body frame, placed at the body
 origin r with the quaternion q (w, x, y, z), body to inertial. `flat=True` (the screenshot test) draws each body in
@@ -13,14 +14,14 @@ import numpy as np
 from ..errors import RaybotError
 from ..spatial import quat_to_R
 from ..spec import Shape, VehicleSpec
+from .forces import KINDS
 from .shapes import shape_mesh
 
 # one colour per body, far apart in RGB (the screenshot test classifies pixels by the nearest of these)
 BODY_COLOURS = ((230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48), (145, 30, 180),
                 (70, 240, 240), (240, 50, 230), (128, 128, 0), (0, 0, 128), (170, 110, 40), (128, 0, 0))
 SURFACE_COLOUR = (120, 170, 230)
-FORCE_COLOUR = (220, 30, 30)
-FORCE_LENGTH = 0.3  # m: the arrow of the largest force of a run
+FORCE_LENGTH = 0.3  # m: the arrow of the largest force of its kind in a run
 MARKER = Shape("sphere", (0.02,))  # drawn for a body without a shape
 
 
@@ -30,6 +31,11 @@ def body_shape(spec: VehicleSpec, name: str) -> Shape:
     return body.shape or Shape("sphere", MARKER.dimensions, tuple(np.asarray(body.center_of_gravity, float)))
 
 
+def shape_centres(shapes, r: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(..., bodies, 3) inertial positions of the shapes' centres: r_i + R(q_i) c_i, for r (..., bodies, 3)."""
+    return r + np.einsum("...kij,kj->...ki", quat_to_R(q), np.array([s.center for s in shapes], dtype=float))
+
+
 def body_colour(k: int) -> tuple[int, int, int]:
     return BODY_COLOURS[k % len(BODY_COLOURS)]
 
@@ -37,11 +43,13 @@ def body_colour(k: int) -> tuple[int, int, int]:
 class VehicleScene:
     """The vehicle drawn in the scene of a viser server for the bodies `bodies` (names of `spec`'s bodies, in
     the order of the pose arrays given to `show`); `trail` (n, 3) a path drawn once, `extent` ((lo, hi) corners)
-        the region the surface and grid cover; `forces` the largest fluid force [N] of the run, to draw force arrows
-    scaled to it (None: no arrows)."""
+    the region the surface and grid cover; `forces` {kind: (arrows per sample, largest force [N] of the run)} of
+    the force kinds to draw (forces.KINDS), each in its colour, scaled so its largest is FORCE_LENGTH long, shown
+    at first only where `shown` names it."""
 
     def __init__(self, server, spec: VehicleSpec, bodies, *, trail: np.ndarray | None = None,
-                 extent: tuple[np.ndarray, np.ndarray] | None = None, flat: bool = False, forces: float | None = None):
+                 extent: tuple[np.ndarray, np.ndarray] | None = None, flat: bool = False,
+                 forces: dict[str, tuple[int, float]] | None = None, shown=("total",)):
         names = {b.name for b in spec.bodies}
         unknown = [b for b in bodies if b not in names]
         if unknown:
@@ -76,26 +84,27 @@ class VehicleScene:
             if trail is not None:  # points: viser's thick lines never finish rendering in SwiftShader (headless)
                 scene.add_point_cloud("/trail", np.asarray(trail, dtype=np.float32), colors=(90, 90, 90),
                                       point_size=0.004)
-        self.arrows = (scene.add_arrows("/forces", np.zeros((len(self.bodies), 2, 3)), FORCE_COLOUR,
-                                        shaft_radius=0.002, head_radius=0.005, head_length=0.012)
-                       if forces else None)
-        self.force_scale = FORCE_LENGTH / forces if forces else 0.0  # m per N
+        colours = {k.name: k.colour for k in KINDS}
+        self.arrows = {kind: scene.add_arrows(f"/forces/{kind}", np.zeros((count, 2, 3)), colours[kind],
+                                              shaft_radius=0.002, head_radius=0.005, head_length=0.012,
+                                              visible=kind in shown)
+                       for kind, (count, _) in (forces or {}).items()}
+        self.force_scale = {kind: FORCE_LENGTH / largest for kind, (_, largest) in (forces or {}).items()}  # m per N
+        self.recorded = {}  # {kind: forces.Arrows} of a replayed run (replay.scene_for)
 
     def show_frames(self, on: bool) -> None:
         for axes in self.axes:
             axes.visible = on
 
     def centres(self, r: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """(bodies, 3) inertial positions of the shapes' centres: r_i + R(q_i) c_i."""
-        return r + np.einsum("kij,kj->ki", quat_to_R(q), np.array([s.center for s in self.shapes], dtype=float))
+        return shape_centres(self.shapes, r, q)
 
-    def show(self, r: np.ndarray, q: np.ndarray, forces: np.ndarray | None = None) -> None:
-        """Place the bodies at one sample: r (bodies, 3), q (bodies, 4), forces (bodies, 3) in the body frames."""
+    def show(self, r: np.ndarray, q: np.ndarray, arrows: dict | None = None) -> None:
+        """Place the bodies at one sample: r (bodies, 3), q (bodies, 4), arrows {kind: (starts, vectors) (m, 3)},
+        inertial [m, N]."""
         with self.server.atomic():
             for k, frame in enumerate(self.frames):
                 frame.position, frame.wxyz = r[k], q[k]
-            if self.arrows is not None and forces is not None:
-                start = self.centres(r, q)
-                world = np.einsum("kij,kj->ki", quat_to_R(q), forces)
-                self.arrows.points = np.stack([start, start + self.force_scale * world], axis=1)
+            for kind, (start, vector) in (arrows or {}).items():
+                self.arrows[kind].points = np.stack([start, start + self.force_scale[kind] * vector], axis=1)
 
