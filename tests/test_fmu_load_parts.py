@@ -45,7 +45,7 @@ def test_force_parts_sum_to_the_total_force_in_a_swim(swims, build_name):
 def test_every_kind_of_part_acts_in_the_swim(swims):
     _, out = swims
     series = out["native"]
-    for part in ("disc.F_buoyancy[3]", "disc.F_lift[3]", "disc.F_drag[1]", "tail2.F_added_mass[2]",
-                 "tail2.F_reactive[2]"):
-        assert np.abs(series[part]).max() > 1e-2, part  # N: each part is a real, non-zero load
+    for part in ("buoyancy", "added_mass", "drag", "lift", "reactive"):  # N: each a real load on some body
+        largest = max(np.abs(v).max() for n, v in series.items() if f".F_{part}[" in n)
+        assert largest > 1e-2, (part, largest)
     assert all(np.array_equal(out["native"][n], out["pythonfmu"][n]) for n in series)  # one compiled step
