@@ -139,3 +139,35 @@ def test_the_headless_browser_dies_with_a_process_killed_by_a_signal_and_its_pro
     assert profile.is_dir()  # nobody removed it: its owner was killed
     remove_stale_profiles()  # what the next headless_client does first
     assert not profile.exists()
+
+
+def test_cil_live_streams_the_scenario_from_its_child_process_and_changes_no_result(tmp_path):
+    from raybot_fmu.cil import Scenario, Thresholds
+    from raybot_fmu.cil.runner import run_suite
+    from raybot_fmu.spatial import quat_to_euler
+
+    assert main(["build", "raybot_tail", "--out", str(tmp_path / "fmus")]) == 0
+    controller = tmp_path / "fmus" / "TailbeatController.fmu"  # the plant's own controller, as the one under test
+    s = Scenario("turn", "2 s, heading step at 0.5 s", 2.0, "heading", (("heading_ref", 0.5, 0.2),), 0.5, 0.05,
+                 Thresholds(rms_error=10.0))
+    spec = load_vehicle("raybot_tail")
+    stream = LiveStream(spec, port=0, rate=200.0)
+    try:
+        (live,), _ = run_suite(controller, "raybot_tail", [s], stream=stream)
+    finally:
+        stream.close()
+    (plain,), _ = run_suite(controller, "raybot_tail", [s], jobs=1)  # on a Dask worker, not streamed
+    assert live.metrics == plain.metrics and np.array_equal(live.series["tracked"], plain.series["tracked"])
+    t, r, q = stream.shown  # the last sample the child sent: the run's end
+    assert stream.frames >= 2 and abs(t - 2.0) < 1e-9 and np.all(np.isfinite(r))
+    root = [b.name for b in spec.bodies].index(spec.root or spec.bodies[0].name)
+    yaw = quat_to_euler(q[root])[2]
+    assert abs(np.angle(np.exp(1j * (yaw - live.series["tracked"][-1])))) < 1e-9  # the recorded heading at the end
+
+
+def test_cil_live_with_a_scheduler_is_one_line_exit_2(tmp_path, capsys):
+    (tmp_path / "c.fmu").write_bytes(b"")
+    status = main(["cil", "raybot_tail", str(tmp_path / "c.fmu"), "--live", "--port", "0", "--scheduler",
+                   "tcp://127.0.0.1:1"])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and "--live" in err and "--scheduler" in err, err

@@ -174,8 +174,11 @@ def _cil(args) -> int:
         print(f"raybot-fmu: error: {exc.args[0]}", file=sys.stderr)
         return 2
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
-    results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
-                                 scheduler=args.scheduler)
+    from .vehicle import load_vehicle
+    from .viewer.live import live_stream
+    with live_stream(args, load_vehicle(args.vehicle) if args.live else None) as stream:
+        results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
+                                     scheduler=args.scheduler, stream=stream)
     print(table(results, skipped))
     paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
     print(f"wrote {len(paths)} plots to {args.out}")
@@ -647,7 +650,7 @@ def build_parser() -> argparse.ArgumentParser:
     docs.set_defaults(handler=_docs)
 
     from .viewer import live, movie, replay
-    for command in (run, simulate, swim):
+    for command in (run, simulate, swim, cil):
         live.add_arguments(command)
     for name, module, text in (("view", replay, "replay a results CSV in 3D in the browser (viser)"),
                                ("movie", movie, "render a results CSV to DIR/<name>.mp4 (or .gif, .png), headless")):

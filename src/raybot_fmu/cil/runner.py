@@ -6,7 +6,9 @@ current (hydro.current[1..3]) and initial speed (dynamics.initial.v[1]) go in as
 The FMU is checked against the vehicle's controller contract first (refused before any simulation).
 Each scenario is a task of the study engine (`co_simulate`, on a local or remote Dask worker, `jobs` local
 workers at a time) that runs it in a child process (`child.py`: pythonfmu FMUs can abort at process exit),
-the plant .ssp and the controller FMU shipped to it as bytes. Signals: heading = yaw of the root body (unwrapped), speed = its forward velocity,
+the plant .ssp and the controller FMU shipped to it as bytes. With a live stream (`cil --live`) the scenarios run
+one after another on this machine instead, each child writing the bodies' poses through a pipe to the stream
+(viewer/live.py) in this process, so one viewer page shows every scenario in turn. Signals: heading = yaw of the root body (unwrapped), speed = its forward velocity,
 depth = -z; averaged over `AVERAGE` s (the tailbeat's oscillation) before the metrics.
 """
 
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -123,10 +126,11 @@ def _config(scenario: Scenario, contract, root: str, hydro_ports, dynamics_ports
             "output_interval": OUTPUT_INTERVAL, "step_size": step_size}
 
 
-def co_simulate(point: tuple[dict, bytes, str, bytes]) -> dict[str, np.ndarray]:
+def co_simulate(point: tuple[dict, bytes, str, bytes], stream=None) -> dict[str, np.ndarray]:
     """One scenario's co-simulation (a task of the study engine, on any Dask worker): the child's config, the
     plant .ssp's bytes, the controller FMU's file name and bytes travel with it; child.py runs it in a fresh
-    process in a temporary folder. Returns the recorded arrays; raises CilError naming the scenario."""
+    process in a temporary folder. With a viewer/live.py LiveStream `stream` (here, not on a worker), the child
+    streams the bodies' poses to it while it runs. Returns the recorded arrays; raises CilError naming the scenario."""
     cfg, ssp, controller_name, controller = point
     with tempfile.TemporaryDirectory(prefix="raybot_cil_") as tmp:
         work = Path(tmp)
@@ -136,15 +140,38 @@ def co_simulate(point: tuple[dict, bytes, str, bytes]) -> dict[str, np.ndarray]:
         if cfg["parameters"] is not None:
             (work / "scenario.ssv").write_text(cfg["parameters"])
             cfg["parameters"] = str(work / "scenario.ssv")
-        (work / "config.json").write_text(json.dumps(cfg))
-        out = work / "out.npz"
-        done = subprocess.run([sys.executable, "-m", "raybot_fmu.cil.child", str(work / "config.json"), str(out)],
-                              capture_output=True, text=True)
+        out, command = work / "out.npz", [sys.executable, "-m", "raybot_fmu.cil.child", str(work / "config.json")]
+        if stream is None:
+            (work / "config.json").write_text(json.dumps(cfg))
+            stderr = subprocess.run([*command, str(out)], capture_output=True, text=True).stderr
+        else:
+            stderr = _streamed(command + [str(out)], cfg, work, stream)
         if not out.is_file():
             error = Path(str(out) + ".error")
-            message = error.read_text() if error.is_file() else done.stderr[-2000:]
+            message = error.read_text() if error.is_file() else stderr[-2000:]
             raise CilError(f"scenario '{cfg['scenario']}': the co-simulation failed: {message}")
         return dict(np.load(out))
+
+
+def _streamed(command: list[str], cfg: dict, work: Path, stream) -> str:
+    """Run the child with a pipe for its poses (child.live_writer), handing each sample to `stream`; its stderr."""
+    columns = [c for b in stream.spec.bodies for c in
+               [f"dynamics.{b.name}.r[{k}]" for k in (1, 2, 3)] + [f"dynamics.{b.name}.q[{k}]" for k in (1, 2, 3, 4)]]
+    read_end, write_end = os.pipe()
+    (work / "config.json").write_text(json.dumps({**cfg, "live": {"fd": write_end, "rate": 1.0 / stream.period,
+                                                                  "columns": columns}}))
+    with open(work / "stderr.txt", "w+") as stderr:  # a file: a full stderr pipe would stall the child
+        child = subprocess.Popen(command, pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=stderr)
+        os.close(write_end)
+        with os.fdopen(read_end) as samples:
+            for line in samples:
+                values = np.array(line.split(), dtype=float)
+                pose = values[1:].reshape(len(stream.spec.bodies), 7)
+                stream.poses(values[0], pose[:, :3], pose[:, 3:])
+        child.wait()
+        stream.flush()
+        stderr.seek(0)
+        return stderr.read()
 
 
 def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndarray]:
@@ -162,10 +189,14 @@ def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndar
 
 def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] = SUITE, *, jobs: int = 2,
               step_size: float | None = None, cache_dir: Path | None = None,
-              build: str | None = None, scheduler: str | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
+              build: str | None = None, scheduler: str | None = None,
+              stream=None) -> tuple[list[ScenarioResult], list[Scenario]]:
     """Check the FMU against the contract, then run the scenarios in the plant SSP of the `build` (default
     fmi.build.default_build()), each a task of the study engine (`jobs` local workers, or the `scheduler`'s
-    cluster); returns (results, skipped as (scenario, reason))."""
+    cluster), or, with a live `stream`, one after another here, streamed to it; returns (results, skipped as
+    (scenario, reason))."""
+    if stream is not None and scheduler is not None:
+        raise RaybotError("cil: --live streams scenarios run on this machine: drop --scheduler, or --live")
     path, spec = vehicle_file(vehicle)
     contract = controller_contract(path)
     require_fmu(Path(controller_fmu), contract)
@@ -177,8 +208,14 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
     servo = spec.actuator.servo
     configs = [_config(s, contract, spec.root, hydro, dynamics, step_size) for s in runnable]
     plant, controller = ssp.read_bytes(), Path(controller_fmu).read_bytes()
-    raws = run_points(co_simulate, [(cfg, plant, Path(controller_fmu).name, controller) for cfg in configs],
-                      jobs, label="CIL scenarios", scheduler=scheduler) if runnable else []
+    points = [(cfg, plant, Path(controller_fmu).name, controller) for cfg in configs]
+    if stream is not None:
+        raws = []
+        for point in points:
+            print(f"{spec.name}: streaming scenario '{point[0]['scenario']}' to {stream.url}", flush=True)
+            raws.append(co_simulate(point, stream))
+    else:
+        raws = run_points(co_simulate, points, jobs, label="CIL scenarios", scheduler=scheduler) if runnable else []
     results = []
     for s, cfg, raw in zip(runnable, configs, raws):
         results.append(evaluate(s, _signals(raw, s, cfg, spec.root), servo.travel, servo.no_load_speed))
