@@ -65,10 +65,69 @@ def test_visualizer_fmu_serves_the_viewer_in_a_cosimulation_and_changes_no_resul
     assert np.linalg.norm(np.subtract(report["final"]["plain"], report["start"])) > 0.1  # it swung
 
 
-def test_build_with_the_visualizer_but_the_native_build_is_one_line_exit_2(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def native_ssps(tmp_path_factory):
+    """(the swing's native SSP, the same with Visualizer.fmu): the four-FMU build of `build --visualizer`."""
     from raybot_fmu.cli import main
 
-    assert main(["build", str(SWING), "--out", str(tmp_path / "fmus"), "--visualizer", "--build", "native"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--visualizer" in err and "pythonfmu" in err, err
-    assert not (tmp_path / "fmus").exists()
+    out = {}
+    for name, extra in (("plain", []), ("viewer", ["--visualizer"])):
+        folder = tmp_path_factory.mktemp(name)
+        assert main(["build", str(SWING), "--out", str(folder), "--native", *extra]) == 0
+        out[name] = folder / "swing.ssp"
+    return out
+
+
+def test_native_build_with_the_visualizer_keeps_the_visualizer_pythonfmu(native_ssps):
+    import zipfile
+
+    folder = native_ssps["viewer"].parent
+    for model in ("RigidBodyDynamics", "HydrodynamicLoads"):  # native: the C step, no Python
+        with zipfile.ZipFile(folder / f"{model}.fmu") as fmu:
+            assert f"binaries/linux64/{model}.so" in fmu.namelist() and not any(n.endswith(".py") for n in fmu.namelist())
+    with zipfile.ZipFile(folder / "Visualizer.fmu") as fmu:  # the viewer: pythonfmu's binary and a script
+        assert any(n.startswith("resources/") and n.endswith(".py") for n in fmu.namelist())
+    assert "resources/Visualizer.fmu" in zipfile.ZipFile(native_ssps["viewer"]).namelist()
+
+
+def _external(master: str, native_ssps, tmp_path) -> dict:
+    """tests/viewer_external_child.py MASTER on the two SSPs (0.5 s, the Visualizer on a free port)."""
+    import sysconfig
+
+    env = os.environ.copy()
+    if master == "libcosim":  # a C host loading the pythonfmu Visualizer needs libpython's symbols (docs/fmi.md)
+        env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
+    child = subprocess.run([sys.executable, str(Path(__file__).parent / "viewer_external_child.py"), master,
+                            str(native_ssps["plain"]), str(native_ssps["viewer"]), str(_free_port()), "0.5", "0.001",
+                            str(tmp_path), "bob"], capture_output=True, text=True, timeout=600, env=env)
+    assert child.returncode == 0, child.stderr[-2000:]
+    report = json.loads(child.stdout.strip().splitlines()[-1])
+    assert report["page"].get("status") == 200 and report["page"]["size"] > 200, report["page"]  # served mid-run
+    return report
+
+
+def test_fmpy_runs_the_native_ssp_with_the_visualizer_serving_and_unchanged_results(native_ssps, tmp_path):
+    series = _external("fmpy", native_ssps, tmp_path)["series"]
+    assert series["viewer"] == series["plain"]  # bit for bit: the Visualizer has no outputs
+    assert abs(series["plain"]["1"][-1] - series["plain"]["1"][0]) > 0.1  # it swung
+
+
+def test_libcosim_runs_the_native_ssp_with_the_visualizer_and_its_csv_replays(native_ssps, tmp_path, capsys):
+    pytest.importorskip("libcosimpy", reason="libcosim (libcosimpy) is not installed")
+    from raybot_fmu.cli import main
+    from raybot_fmu.viewer.recording import read_recording
+
+    _external("libcosim", native_ssps, tmp_path)
+    csvs = {name: sorted((tmp_path / name).glob("dynamics_*.csv")) for name in ("plain", "viewer")}
+    assert [len(c) for c in csvs.values()] == [1, 1], csvs  # libcosim's file observer: <instance>_<date>.csv
+    header = csvs["viewer"][0].read_text().split("\n", 1)[0]
+    assert header.startswith("Time,StepCount,") and ",bob.r[1]," in header and ",bob.q[4]," in header  # its naming
+    assert ",bob.I[1,1]," in header  # a matrix entry's comma unquoted: the reader joins it back
+    plain, viewer = (read_recording(c[0]) for c in csvs.values())
+    assert np.array_equal(plain.r, viewer.r) and np.array_equal(plain.q, viewer.q)  # unchanged by the viewer
+    assert viewer.bodies == ("bob",) and abs(viewer.time[-1] - 0.5) < 1e-9
+    assert np.linalg.norm(viewer.r[-1, 0] - viewer.r[0, 0]) > 0.1  # it swung
+    if find_chromium() is not None:  # the libcosim file replayed: a still of its last sample
+        assert main(["movie", str(csvs["viewer"][0]), "--vehicle", str(SWING), "--format", "png", "--width", "160",
+                     "--height", "120", "--out", str(tmp_path / "movie")]) == 0
+        assert (tmp_path / "movie" / f"{csvs['viewer'][0].stem}.png").stat().st_size > 1000

@@ -64,9 +64,6 @@ def _build(args) -> int:
     from .fmi.adapter import MAX_SUBSTEPS
 
     path, spec = vehicle_file(args.vehicle)
-    if args.visualizer and args.build != "pythonfmu":
-        raise RaybotError("--visualizer: Visualizer.fmu runs the viewer in the host's Python: it has only the "
-                          "pythonfmu build (add --build pythonfmu)")
     if args.step_size is not None and args.step_size / spec.solver.time_step > MAX_SUBSTEPS:
         raise RaybotError(f"--step-size {args.step_size:g} s is more than {MAX_SUBSTEPS} internal steps of "
                           f"{spec.solver.time_step:g} s: every doStep would be refused")
@@ -82,7 +79,8 @@ def _build(args) -> int:
         except OSError as exc:  # an unwritable --out
             print(f"raybot-fmu: error: {exc}", file=sys.stderr)
             return 2
-        names = ", ".join(f"{c.model}.fmu" for c in components)
+        names = ", ".join(f"{c.model}.fmu" + (" (pythonfmu)" if c.pythonfmu_only and args.build != "pythonfmu" else "")
+                          for c in components)
         binaries = "linux64, win64 and darwin64 binaries" if args.cross else "linux64 binaries"
         print(f"{spec.name}: wrote the {args.build} build's {names} and {ssp.name} to {args.out} in "
               f"{time.perf_counter() - t0:.2f} s" + (f" ({binaries})" if args.build == "native" else ""))
@@ -554,8 +552,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="native build: add win64 and darwin64 binaries to every FMU, cross-compiled with "
                             "the zig C compiler of the ziglang package (pip install 'raybot_fmu[cross]')")
     build.add_argument("--visualizer", action="store_true",
-                       help="add Visualizer.fmu (the 3D viewer, inputs: the body poses) to the .ssp; pythonfmu "
-                            "build only, needs the 'view' extra")
+                       help="add Visualizer.fmu (the 3D viewer, inputs: the body poses) to the .ssp; always the "
+                            "pythonfmu build (it runs the viewer in the host's Python), needs the 'view' extra")
     build.set_defaults(handler=_build)
 
     design = sub.add_parser("design", help="write a CasADi controller design (lqr | mpc) of a vehicle (.casadi)")

@@ -256,13 +256,13 @@ def ensure_system(vehicle: Path, components: Sequence[ComponentSpec], *, extra_f
 
     `step_size` (the DefaultExperiment's communication step) defaults to the largest internal
     step among the components that have a finite one. `build`: "native" or "pythonfmu" (default:
-    default_build(), pythonfmu for components that do not compile natively); `cross` (native only): every FMU
-    also holds win64 and darwin64 binaries.
+    default_build(), pythonfmu for components that do not compile natively), except for a `pythonfmu_only`
+    component (always pythonfmu); `cross` (native only): every native FMU also holds win64 and darwin64 binaries.
     """
     vehicle = Path(vehicle).resolve()
     if build is None:
         build = default_build()
-        if build == "native" and not all(compiles_natively(spec, vehicle) for spec in components):
+        if build == "native" and not all(compiles_natively(spec, vehicle) for spec in components if not spec.pythonfmu_only):
             build = "pythonfmu"
     key = cache_key(vehicle, components, extra_files, stop_time, step_size, build,
                     *((name,) if name else ()), *(("cross",) if cross else ()))
@@ -275,7 +275,8 @@ def ensure_system(vehicle: Path, components: Sequence[ComponentSpec], *, extra_f
     with tempfile.TemporaryDirectory(prefix=f"{key}.", dir=root) as tmp:
         work = Path(tmp)
         elements, step = system_elements(vehicle, components, stop_time, step_size)
-        fmus = {spec.name: build_fmu(spec, vehicle, work, extra_files, build, step, cross) for spec in components}
+        fmus = {spec.name: build_fmu(spec, vehicle, work, extra_files, "pythonfmu", step) if spec.pythonfmu_only
+                else build_fmu(spec, vehicle, work, extra_files, build, step, cross) for spec in components}
         write_ssp(work / ssp.name, ssp.stem, elements, fmus, stop_time=stop_time, step_size=step)
         publish(work, final, ssp)
     return ssp

@@ -67,12 +67,15 @@ class ComponentSpec:
     """One FMU of a system: its element name in the SSD, its FMU model name, its core's factory.
 
     `factory` is "package.module:function"; the function takes the vehicle file's path and
-    returns a `Component`. The FMU imports it from the host Python at instantiation.
+    returns a `Component`. The FMU imports it from the host Python at instantiation. `pythonfmu_only`: the
+    component runs in the host's Python by design (Visualizer.fmu, a viewer), so a native build of its system
+    builds it with pythonfmu.
     """
 
     name: str  # SSD element name, e.g. "dynamics"
     model: str  # FMU model identifier and class name, e.g. "RigidBodyDynamics"
     factory: str  # e.g. "raybot_fmu.multibody.fmu:make_component"
+    pythonfmu_only: bool = False
 
     def __post_init__(self):
         if not self.name.isidentifier() or not self.model.isidentifier():

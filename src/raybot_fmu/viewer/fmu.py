@@ -1,4 +1,5 @@
-"""Visualizer.fmu: the live viewer as one more component of an SSP (pythonfmu build; needs the 'view' extra).
+"""Visualizer.fmu: the live viewer as one more component of an SSP (needs the 'view' extra). It is a viewer: it runs
+viser in the host's Python, so it has only the pythonfmu build, also in an SSP whose other FMUs are native.
 
 Inputs: every body's pose, `<body>.r[1..3]` (inertial, m) and `<body>.q[1..4]` (w, x, y, z, body to inertial) —
 the names of the dynamics FMU's outputs, so the SSP connects them by name. Parameters: the viewer's `port` and
@@ -75,4 +76,4 @@ def make_component(vehicle: Path) -> Visualizer:
     return Visualizer(vehicle)
 
 
-VISUALIZER = ComponentSpec("visualizer", "Visualizer", "raybot_fmu.viewer.fmu:make_component")
+VISUALIZER = ComponentSpec("visualizer", "Visualizer", "raybot_fmu.viewer.fmu:make_component", pythonfmu_only=True)

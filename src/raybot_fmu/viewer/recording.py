@@ -5,7 +5,9 @@ Three column namings are understood, one reader for all:
 - `run` (monolithic): `<body>.x, .y, .z, .qw, .qx, .qy, .qz`;
 - our FMI master (`simulate`, `swim`) and fmpy's `simulate_ssp`: the SSP's `<component>.<connector>` names,
   `dynamics.<body>.r[1..3]`, `dynamics.<body>.q[1..4]`;
-- one component's own variable names (a libcosim file observer of the dynamics FMU): `<body>.r[1..3]`, ...
+- one component's own variable names (a libcosim file observer of the dynamics FMU, one CSV per component,
+  `<instance>_<date>.csv`, columns `Time, StepCount, <variable>...`, matrix entries like `bob.I[1,1]` unquoted):
+  `<body>.r[1..3]`, ...
 Positions are of the body origin in the inertial frame (Z up, surface z = 0); quaternions (w, x, y, z), body to
 inertial (docs/fmu-ports.md).
 """
@@ -25,6 +27,9 @@ POSE_NAMINGS = (  # (position columns, quaternion columns) of a body b, in the o
     tuple(tuple(f"dynamics.{{b}}.{v}[{k}]" for k in ks) for v, ks in (("r", (1, 2, 3)), ("q", (1, 2, 3, 4)))),
     tuple(tuple(f"{{b}}.{v}[{k}]" for k in ks) for v, ks in (("r", (1, 2, 3)), ("q", (1, 2, 3, 4)))),
 )
+
+
+TIME_COLUMNS = ("time", "Time")  # ours, fmpy's; libcosim's file observer
 
 
 @dataclass(frozen=True)
@@ -52,7 +57,13 @@ def _header(path: Path) -> list[str]:
         raise RaybotError(f"{path}: cannot read the results file ({exc.__class__.__name__}: {exc})") from None
     if not row:
         raise RaybotError(f"{path}: empty file, expected a CSV with a header row")
-    return [name.strip().strip('"') for name in row]
+    names = []  # libcosim's file observer writes a matrix entry `bob.I[1,1]` unquoted: its comma splits the field
+    for name in row:
+        if names and names[-1].count("[") > names[-1].count("]"):
+            names[-1] += "," + name
+        else:
+            names.append(name)
+    return [name.strip().strip('"') for name in names]
 
 
 def pose_columns(names: list[str], body: str):
@@ -83,8 +94,9 @@ def read_recording(path: Path) -> Recording:
     if not path.is_file():
         raise RaybotError(f"{path}: no such results file")
     names = _header(path)
-    if "time" not in names:
-        raise RaybotError(f"{path}: no 'time' column in the header")
+    time = next((n for n in TIME_COLUMNS if n in names), None)
+    if time is None:
+        raise RaybotError(f"{path}: no 'time' column in the header (nor libcosim's 'Time')")
     bodies = body_names(names)
     if not bodies:
         raise RaybotError(f"{path}: no body pose columns (expected <body>.x .. <body>.qz, "
@@ -98,10 +110,10 @@ def read_recording(path: Path) -> Recording:
                           "in the header, or no rows")
     if not np.all(np.isfinite(data)):
         row, col = np.argwhere(~np.isfinite(data))[0]
-        raise RaybotError(f"{path}: column '{names[col]}' at t = {data[row, names.index('time')]:g} s is not finite")
+        raise RaybotError(f"{path}: column '{names[col]}' at t = {data[row, names.index(time)]:g} s is not finite")
     column = {n: data[:, k] for k, n in enumerate(names)}
     poses = np.stack([np.column_stack([column[c] for c in pose_columns(names, b)]) for b in bodies], axis=1)
     q = poses[:, :, 3:]
     norm = np.linalg.norm(q, axis=2, keepdims=True)
     q = np.where(norm > 0, q / np.where(norm > 0, norm, 1.0), np.array([1.0, 0.0, 0.0, 0.0]))  # an all-zero start
-    return Recording(str(path), column["time"], tuple(bodies), poses[:, :, :3], q, column)
+    return Recording(str(path), column[time], tuple(bodies), poses[:, :, :3], q, column)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RaybotError
-from .recording import Recording, read_recording
+from .recording import TIME_COLUMNS, Recording, read_recording
 from .forces import KINDS, recorded_arrows
 from .scene import FORCE_LENGTH, VehicleScene, body_shape, shape_centres
 
@@ -116,7 +116,7 @@ class Replay:
                 for kind, arrows in self.scene.arrows.items():
                     box = self.force_boxes[kind] = gui.add_checkbox(kind, initial_value=arrows.visible)
                     box.on_update(lambda event, arrows=arrows: setattr(arrows, "visible", event.target.value))
-        names = [n for n in recording.signals if n != "time"]
+        names = [n for n in recording.signals if n not in TIME_COLUMNS]
         self.signal = gui.add_dropdown("plot", options=names, initial_value=names[0])
         self.plot = gui.add_uplot(self._plot_data(), ({"label": "time [s]"}, {"label": "value", "stroke": "blue"},
                                                       {"label": "now", "stroke": "red", "points": {"show": True}}),
