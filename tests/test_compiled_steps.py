@@ -74,7 +74,7 @@ def test_compiled_hydro_step_equals_plain_numpy_loads_on_the_recorded_states(nam
         u = u.reshape(n, 13)
         wrench, filters = fluid_wrenches(model, 0.0, u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:],
                                          FilterState(x.reshape(n, 2)), DT)
-        y, lag = loads(model, np.zeros(1), u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], x.reshape(n, 2),
+        y, lag, _ = loads(model, np.zeros(1), u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], x.reshape(n, 2),
                        np.array([DT]))
         scale = np.max(np.abs(y))
         assert np.max(np.abs(wrench - y)) <= 1e-12 * scale
@@ -128,7 +128,7 @@ def test_drag_coefficient_set_at_configure_equals_a_rebuild_from_the_edited_spec
     u[:, 8] = 0.3  # sway: the changed coefficient matters
     y = c.step(0.0, DT, u.ravel())
     wrench, _ = fluid_wrenches(model, 0.0, u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], FilterState.zeros(model), DT)
-    np.testing.assert_array_equal(y, wrench.ravel())
+    np.testing.assert_array_equal(y[:wrench.size], wrench.ravel())  # the wrenches, then the force parts
     default = configured(component("hydro", "raybot_tail"))
     assert not np.array_equal(default.step(0.0, DT, u.ravel()), y)
 

@@ -244,10 +244,10 @@ def test_random_call_sequences_never_raise_and_never_give_a_wrong_value(tmp_path
     _, spec = vehicle_file("raybot_tail")
     spec_of = {c.name: c for c in components_for(spec)}[component]
     accepted = 0
-    for sequence in range(3):
-        slave = make_slave(tmp_path, spec_of, "raybot_tail", name=f"s{sequence}")
+    for sequence in range(5):  # (3 were too few for hydro once its outputs grew: the same seed then terminated
+        slave = make_slave(tmp_path, spec_of, "raybot_tail", name=f"s{sequence}")  # early in all of them)
         saved = []
-        if sequence < 2:  # two well-initialized hosts, one that calls everything in any order
+        if sequence < 4:  # four well-initialized hosts, one that calls everything in any order
             saved.append(initialized(slave)._get_fmu_state())
         for _ in range(80):
             before = snapshot_arrays(slave)

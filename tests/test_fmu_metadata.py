@@ -115,8 +115,17 @@ def test_outputs_declare_their_true_dependencies(fmus, kind):
         body = names[int(u.get("index")) - 1].split(".")[0]
         depends = {names[int(i) - 1] for i in u.get("dependencies").split()}
         assert all(causality[names.index(n)] == "input" for n in depends)
+        name = names[int(u.get("index")) - 1]
+        if ".F_" in name and not depends:  # identically 0: a lift (and reactive) force has no spanwise component
+            continue
         assert {n.split(".")[0] for n in depends} == {body}  # a body's loads from its own state only
-        assert {f"{body}.{x}[{k}]" for x in "vw" for k in (1, 2, 3)} <= depends  # drag and lift need v, w
+        velocity = {f"{body}.{x}[{k}]" for x in "vw" for k in (1, 2, 3)}
+        if ".F_buoyancy[" in name:  # the water's push: from the pose alone
+            assert not velocity & depends and f"{body}.r[3]" in depends
+        elif ".F_" in name:  # one part (drag, lift, added mass, reactive thrust): on some of v, w
+            assert velocity & depends, name
+        else:
+            assert velocity <= depends  # the total wrench: drag and lift need all of v, w
 
 
 @pytest.mark.parametrize("kind,model", CASES)
