@@ -7,6 +7,8 @@ Algorithm (fixed communication step H, t_k = t0 + k H):
   Gauss-Seidel (default): for each component in `order`: setReal its inputs from the latest
   outputs, doStep(t_k, H), getReal its outputs — later components see this step's outputs.
   Jacobi: setReal every component's inputs from the outputs at t_k, doStep all, getReal all.
+  Between the steps that record a row (every `output_interval`; every step with `observe`), getReal
+  reads only the outputs that some input reads.
   -> terminate -> freeInstance.
 Every getReal/setReal is one call per component with all its value references. A Discard,
 Error or Fatal from any FMU stops the run with a `CosimError` naming the component, the time
@@ -139,6 +141,8 @@ class _Unit:
     out_slice: slice = field(default_factory=lambda: slice(0))
     in_vr: list[int] = field(default_factory=list)
     in_src: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    fed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # outputs some input reads (indices)
+    fed_vr: list[int] = field(default_factory=list)  # and their value references
     binary: tuple = ()  # (guid, unzip directory, model identifier)
 
     def open(self) -> None:
@@ -203,6 +207,10 @@ def _wire(ssp: Path, system, units: dict[str, _Unit]) -> int:
             raise SspError(f"{where}: '{c.end_connector}' is not an input of {c.end_element}'s FMU")
         end.in_vr.append(end.vr[c.end_connector])
         end.in_src = np.append(end.in_src, position[(c.start_element, c.start_connector)])
+    fed = set(np.concatenate([np.zeros(0, dtype=int), *(u.in_src for u in units.values())]).tolist())
+    for u in units.values():
+        u.fed = np.array([i for i in range(u.out_slice.start, u.out_slice.stop) if i in fed], dtype=int)
+        u.fed_vr = [u.out_vr[i - u.out_slice.start] for i in u.fed]
     return offset
 
 
@@ -324,8 +332,12 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
             call(u, "fmi2EnterInitializationMode", u.fmu.enterInitializationMode)
             call(u, "fmi2ExitInitializationMode", u.fmu.exitInitializationMode)
 
-        def get(u: _Unit):
-            y[u.out_slice] = call(u, "fmi2GetReal", u.fmu.getReal, u.out_vr)
+        def get(u: _Unit, every_output: bool = True):
+            """Read the unit's outputs into y: all of them, or only those an input reads (between records)."""
+            if every_output:
+                y[u.out_slice] = call(u, "fmi2GetReal", u.fmu.getReal, u.out_vr)
+            elif u.fed_vr:
+                y[u.fed] = call(u, "fmi2GetReal", u.fmu.getReal, u.fed_vr)
 
         driven: dict[str, list[str]] = {}  # component -> variables set by `inputs`
         for key in (inputs(t0) if inputs is not None else {}):
@@ -365,18 +377,19 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
         for k in range(n_steps):
             t = t0 + k * h
             dt = min(h, t_end - t)
+            full = observe is not None or (k + 1) % every == 0 or k + 1 == n_steps  # a row is recorded
             if jacobi:
                 for u in sequence:
                     put(u, t)
                 for u in sequence:
                     call(u, "fmi2DoStep", u.fmu.doStep, t, dt)
                 for u in sequence:
-                    get(u)
+                    get(u, full)
             else:
                 for u in sequence:
                     put(u, t)
                     call(u, "fmi2DoStep", u.fmu.doStep, t, dt)
-                    get(u)
+                    get(u, full)
             if not np.all(np.isfinite(y)):
                 bad = next(u for u in units.values() if not np.all(np.isfinite(y[u.out_slice])))
                 raise CosimError(bad.name, t + dt, "fmi2GetReal", "non-finite outputs", log.lines.get(bad.name, []))
