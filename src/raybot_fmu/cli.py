@@ -19,7 +19,7 @@ from .errors import RaybotError
 
 def _run(args) -> int:
     """Simulate a vehicle monolithically (no FMI), print a summary, write a CSV and a plot."""
-    from .system import compile_system, simulate_system
+    from .system import compile_system, pose_columns, simulate_system
     from .vehicle import load_vehicle
     from .plots import plot_run
 
@@ -38,16 +38,8 @@ def _run(args) -> int:
         wall = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / "run.csv"
-    columns, names = [out["time"]], ["time"]
-    for i, body in enumerate(model.body.body_names):
-        for key, labels in (("r", ("x", "y", "z")), ("q", ("qw", "qx", "qy", "qz"))):
-            for k, label in enumerate(labels):
-                columns.append(out[key][:, i, k])
-                names.append(f"{body}.{label}")
-    for k, coord in enumerate(model.body.coordinate_names):
-        columns.append(out["eta"][:, k])
-        names.append(f"{coord}.angle")
-    np.savetxt(csv, np.column_stack(columns), delimiter=",", header=",".join(names), comments="")
+    columns = pose_columns(model.body.body_names, model.body.coordinate_names, out)
+    np.savetxt(csv, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns), comments="")
     png = plot_run(out, model, args.out / "run.png")
     print(f"{spec.name}: {len(model.body.body_names)} bodies, {len(model.body.joint_names)} joints, "
           f"simulated {args.stop_time:g} s at dt = {dt:g} s in {wall:.2f} s "
@@ -74,9 +66,6 @@ def _build(args) -> int:
     from .fmi.adapter import MAX_SUBSTEPS
 
     path, spec = vehicle_file(args.vehicle)
-    if args.visualizer and args.build != "pythonfmu":
-        raise RaybotError("--visualizer: Visualizer.fmu runs the viewer in the host's Python: it has only the "
-                          "pythonfmu build (add --build pythonfmu)")
     if args.step_size is not None and args.step_size / spec.solver.time_step > MAX_SUBSTEPS:
         raise RaybotError(f"--step-size {args.step_size:g} s is more than {MAX_SUBSTEPS} internal steps of "
                           f"{spec.solver.time_step:g} s: every doStep would be refused")
@@ -92,7 +81,8 @@ def _build(args) -> int:
         except OSError as exc:  # an unwritable --out
             print(f"raybot-fmu: error: {exc}", file=sys.stderr)
             return 2
-        names = ", ".join(f"{c.model}.fmu" for c in components)
+        names = ", ".join(f"{c.model}.fmu" + (" (pythonfmu)" if c.pythonfmu_only and args.build != "pythonfmu" else "")
+                          for c in components)
         binaries = "linux64, win64 and darwin64 binaries" if args.cross else "linux64 binaries"
         print(f"{spec.name}: wrote the {args.build} build's {names} and {ssp.name} to {args.out} in "
               f"{time.perf_counter() - t0:.2f} s" + (f" ({binaries})" if args.build == "native" else ""))
@@ -185,8 +175,12 @@ def _cil(args) -> int:
         return 2
     print(f"{args.vehicle}: the plant's {args.build} FMUs")
     table_file = args.out / "cil.parquet"
-    results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
-                                 scheduler=args.scheduler, table=table_file, progress=args.progress)
+    from .vehicle import load_vehicle
+    from .viewer.live import live_stream
+    with live_stream(args, load_vehicle(args.vehicle) if args.live else None) as stream:
+        results, skipped = run_suite(args.controller, args.vehicle, scenarios, jobs=args.jobs, build=args.build,
+                                     scheduler=args.scheduler, table=table_file, progress=args.progress,
+                                     stream=stream)
     print(table(results, skipped))
     paths = plot(results, args.out, f"{Path(args.controller).name} on {args.vehicle}")
     kept = sum(r.from_table for r in results)
@@ -494,8 +488,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="native build: add win64 and darwin64 binaries to every FMU, cross-compiled with "
                             "the zig C compiler of the ziglang package (pip install 'raybot_fmu[cross]')")
     build.add_argument("--visualizer", action="store_true",
-                       help="add Visualizer.fmu (the 3D viewer, inputs: the body poses) to the .ssp; pythonfmu "
-                            "build only, needs the 'view' extra")
+                       help="add Visualizer.fmu (the 3D viewer, inputs: the body poses) to the .ssp; always the "
+                            "pythonfmu build (it runs the viewer in the host's Python), needs the 'view' extra")
     build.set_defaults(handler=_build)
 
     design = sub.add_parser("design", help="write a CasADi controller design (lqr | mpc) of a vehicle (.casadi)")
@@ -588,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     docs.set_defaults(handler=_docs)
 
     from .viewer import live, movie, replay
-    for command in (run, simulate, swim):
+    for command in (run, simulate, swim, cil):
         live.add_arguments(command)
     for name, module, text in (("view", replay, "replay a results CSV in 3D in the browser (viser)"),
                                ("movie", movie, "render a results CSV to DIR/<name>.mp4 (or .gif, .png), headless")):

@@ -9,8 +9,10 @@ workers at a time) that runs it in a child process (`child.py`: pythonfmu FMUs c
 the plant .ssp and the controller FMU shipped to it as bytes, and evaluates it there; with a `table`, one
 row per scenario x controller (its metrics, PASS/FAIL, status, error) goes into that study table, and a
 scenario already there (same scenario, vehicle, plant and controller) is not run again. A scenario whose
-co-simulation fails is a result with its error; the others finish. Signals: heading = yaw of the root body
-(unwrapped), speed = its forward velocity, depth = -z; averaged over `AVERAGE` s (the tailbeat's
+co-simulation fails is a result with its error; the others finish. With a live stream (`cil --live`) the
+scenarios run one after another in this process instead, each child writing the bodies' poses through a pipe
+to the stream (viewer/live.py), so one viewer page shows every scenario in turn. Signals: heading = yaw of the
+root body (unwrapped), speed = its forward velocity, depth = -z; averaged over `AVERAGE` s (the tailbeat's
 oscillation) before the metrics.
 """
 
@@ -18,9 +20,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
+from contextlib import nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
@@ -133,10 +137,13 @@ def _config(scenario: Scenario, contract, root: str, hydro_ports, dynamics_ports
             "output_interval": OUTPUT_INTERVAL, "step_size": step_size}
 
 
-def co_simulate(cfg: dict, ssp: bytes, controller_name: str, controller: bytes) -> dict[str, np.ndarray]:
+def co_simulate(cfg: dict, ssp: bytes, controller_name: str, controller: bytes, stream=None) -> dict[str, np.ndarray]:
     """One scenario's co-simulation (on any Dask worker): the child's config, the plant .ssp's bytes, the controller
-    FMU's file name and bytes; child.py runs it in a fresh process in a temporary folder. Returns the recorded
-    arrays; raises CilError naming the scenario."""
+    FMU's file name and bytes; child.py runs it in a fresh process in a temporary folder. With a viewer/live.py
+    LiveStream `stream` (here, not on a worker), the child streams the bodies' poses to it while it runs. Returns
+    the recorded arrays; raises CilError naming the scenario."""
+    if stream is not None:
+        print(f"{stream.spec.name}: streaming scenario '{cfg['scenario']}' to {stream.url}", flush=True)
     with tempfile.TemporaryDirectory(prefix="raybot_cil_") as tmp:
         work = Path(tmp)
         (work / "plant.ssp").write_bytes(ssp)
@@ -145,15 +152,38 @@ def co_simulate(cfg: dict, ssp: bytes, controller_name: str, controller: bytes) 
         if cfg["parameters"] is not None:
             (work / "scenario.ssv").write_text(cfg["parameters"])
             cfg["parameters"] = str(work / "scenario.ssv")
-        (work / "config.json").write_text(json.dumps(cfg))
-        out = work / "out.npz"
-        done = subprocess.run([sys.executable, "-m", "raybot_fmu.cil.child", str(work / "config.json"), str(out)],
-                              capture_output=True, text=True)
+        out, command = work / "out.npz", [sys.executable, "-m", "raybot_fmu.cil.child", str(work / "config.json")]
+        if stream is None:
+            (work / "config.json").write_text(json.dumps(cfg))
+            stderr = subprocess.run([*command, str(out)], capture_output=True, text=True).stderr
+        else:
+            stderr = _streamed(command + [str(out)], cfg, work, stream)
         if not out.is_file():
             error = Path(str(out) + ".error")
-            message = error.read_text() if error.is_file() else done.stderr[-2000:]
+            message = error.read_text() if error.is_file() else stderr[-2000:]
             raise CilError(f"scenario '{cfg['scenario']}': the co-simulation failed: {message}")
         return dict(np.load(out))
+
+
+def _streamed(command: list[str], cfg: dict, work: Path, stream) -> str:
+    """Run the child with a pipe for its poses (child.live_writer), handing each sample to `stream`; its stderr."""
+    columns = [c for b in stream.spec.bodies for c in
+               [f"dynamics.{b.name}.r[{k}]" for k in (1, 2, 3)] + [f"dynamics.{b.name}.q[{k}]" for k in (1, 2, 3, 4)]]
+    read_end, write_end = os.pipe()
+    (work / "config.json").write_text(json.dumps({**cfg, "live": {"fd": write_end, "rate": 1.0 / stream.period,
+                                                                  "columns": columns}}))
+    with open(work / "stderr.txt", "w+") as stderr:  # a file: a full stderr pipe would stall the child
+        child = subprocess.Popen(command, pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=stderr)
+        os.close(write_end)
+        with os.fdopen(read_end) as samples:
+            for line in samples:
+                values = np.array(line.split(), dtype=float)
+                pose = values[1:].reshape(len(stream.spec.bodies), 7)
+                stream.poses(values[0], pose[:, :3], pose[:, 3:])
+        child.wait()
+        stream.flush()
+        stderr.seek(0)
+        return stderr.read()
 
 
 def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndarray]:
@@ -170,10 +200,10 @@ def _signals(raw, scenario: Scenario, cfg: dict, root: str) -> dict[str, np.ndar
 
 
 def scenario_run(spec, plant: bytes, controller_fmu: bytes, definition: Scenario, config: dict, scenario: str,
-                 controller: str) -> tuple[dict, dict]:
+                 controller: str, stream=None) -> tuple[dict, dict]:
     """One scenario as a study run (on a worker): co-simulated (`co_simulate`) and evaluated (`evaluate`, the
     servo limits of `spec`); returns the metrics with `passed` and the failed thresholds, and the series."""
-    raw = co_simulate(config, plant, controller, controller_fmu)
+    raw = co_simulate(config, plant, controller, controller_fmu, stream)
     servo = spec.actuator.servo
     result = evaluate(definition, _signals(raw, definition, config, spec.root), servo.travel, servo.no_load_speed)
     return ({**{m: result.metrics.get(m) for m in METRICS}, "passed": result.passed,
@@ -197,11 +227,14 @@ def _result(scenario: Scenario, row: dict, series: dict | None, table: Path | No
 def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] = SUITE, *, jobs: int = 2,
               step_size: float | None = None, cache_dir: Path | None = None,
               build: str | None = None, scheduler: str | None = None, table: Path | None = None,
-              progress: bool | None = None) -> tuple[list[ScenarioResult], list[Scenario]]:
+              progress: bool | None = None, stream=None) -> tuple[list[ScenarioResult], list[Scenario]]:
     """Check the FMU against the contract, then run the scenarios in the plant SSP of the `build` (default
     fmi.build.default_build()), each a run of the study engine (`jobs` local workers, or the `scheduler`'s
-    cluster), its row in the study `table` when given (scenarios already there not run again: their series read
-    from their kept trajectories); returns (results, skipped as (scenario, reason))."""
+    cluster; with a live `stream`, one after another here, streamed to it), its row in the study `table` when
+    given (scenarios already there not run again: their series read from their kept trajectories); returns
+    (results, skipped as (scenario, reason))."""
+    if stream is not None and scheduler is not None:
+        raise RaybotError("cil: --live streams scenarios run on this machine: drop --scheduler, or --live")
     path, spec = vehicle_file(vehicle)
     contract = controller_contract(path)
     require_fmu(Path(controller_fmu), contract)
@@ -214,10 +247,11 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
     files = {"plant": ssp.read_bytes(), "controller_fmu": Path(controller_fmu).read_bytes()}
     document = read_document(vehicle)
     runs = [Run(scenario_run, document, settings={"scenario": s.name, "controller": Path(controller_fmu).name},
-                files=files, arguments={"definition": s, "config": cfg}) for s, cfg in zip(runnable, configs)]
+                files=files, arguments={"definition": s, "config": cfg, "stream": stream})
+            for s, cfg in zip(runnable, configs)]
     if not runs:
         return [], skipped
-    with connect(scheduler, min(len(runs), jobs)) as client:
+    with connect(scheduler, min(len(runs), jobs)) if stream is None else nullcontext() as client:
         study = run_study(runs, client, table, keep_trajectories=True, show_progress=progress, label="CIL scenarios")
     return [_result(s, row, study.trajectories.get(row["run_id"]), table) for s, row in zip(runnable, study.rows)], \
         skipped

@@ -165,10 +165,9 @@ def _failure(run: Run, error: BaseException) -> dict:
 
 def run_study(runs: list[Run], client, table: Path | None = None, csv: bool = False,
               keep_trajectories: bool = False, show_progress: bool | None = None, label: str = "study") -> StudyResult:
-    """Every run's row (rows of the table reused); each finished run's row written as a part of the table at once,
-    the parts compacted into the table at the end."""
-    from distributed import as_completed
-
+    """Every run's row (rows of the table reused), the runs on the Dask `client`'s workers (None: one after
+    another in this process); each finished run's row written as a part of the table at once, the parts
+    compacted into the table at the end."""
     unique = list({r.run_id: r for r in runs}.values())
     existing = read_table(table) if table is not None else []
     ids = {r.run_id for r in unique}
@@ -181,30 +180,42 @@ def run_study(runs: list[Run], client, table: Path | None = None, csv: bool = Fa
     trajectories: dict[str, dict] = {}
     if show:
         progress(0, len(todo), started, label)
+    for k, (run, row, trajectory) in enumerate(_finished(todo, client, keep_trajectories, label), 1):
+        if trajectory is not None:
+            trajectories[run.run_id] = trajectory
+            if table is not None:
+                row["trajectory"] = str(_save_trajectory(table, run.run_id, trajectory).relative_to(table.parent))
+        done[run.run_id] = row
+        if table is not None:
+            write_part(row, table)
+        if show:
+            progress(k, len(todo), started, label)
+    if table is not None:
+        write_table(kept + [done[r.run_id] for r in unique], table, csv)
+    return StudyResult([done[r.run_id] for r in runs], trajectories, len(unique) - len(todo), len(todo),
+                       len(ok) - (len(unique) - len(todo)))
+
+
+def _finished(todo: list[Run], client, keep_trajectories: bool, label: str) -> Iterator[tuple[Run, dict, dict | None]]:
+    """(run, row, trajectory) of each run as it finishes: on the client's workers, or here in order (client None)."""
+    if client is None:
+        for run in todo:
+            yield (run, *execute(run, keep_trajectories))
+        return
+    from distributed import as_completed
+
     futures = {client.submit(execute, r, keep_trajectories, key=f"{label.replace(' ', '_')}-{r.run_id}",
                              pure=False): r for r in todo}
     try:
-        for k, future in enumerate(as_completed(futures), 1):
+        for future in as_completed(futures):
             run = futures[future]
             try:
                 row, trajectory = future.result()
             except Exception as error:
                 row, trajectory = _failure(run, error), None
-            if trajectory is not None:
-                trajectories[run.run_id] = trajectory
-                if table is not None:
-                    row["trajectory"] = str(_save_trajectory(table, run.run_id, trajectory).relative_to(table.parent))
-            done[run.run_id] = row
-            if table is not None:
-                write_part(row, table)
-            if show:
-                progress(k, len(todo), started, label)
+            yield run, row, trajectory
     finally:
         client.cancel(list(futures))
-    if table is not None:
-        write_table(kept + [done[r.run_id] for r in unique], table, csv)
-    return StudyResult([done[r.run_id] for r in runs], trajectories, len(unique) - len(todo), len(todo),
-                       len(ok) - (len(unique) - len(todo)))
 
 
 def _save_trajectory(table: Path, run_id: str, trajectory: dict) -> Path:
