@@ -6,7 +6,8 @@ and lag states that `loads` evaluated with plain numpy computed for them (first 
 compiled into a CasADi kernel; recomputed so when the centre of pressure began to travel with the attack
 angle, again when the shipped caudal fin got its reactive thrust and the disc its post-stall normal
 force, and when the shipped lifting surfaces placed their normal force net of C_A's Munk moment
-(`cp_net_of_munk`) — intended changes of the physics). Variants switch on the terms the shipped files leave off: unsteady lift, leading-edge
+(`cp_net_of_munk`), and when the tails' lateral added mass became the 3-D plate's
+(orchestration/tail_added_mass.py) — intended changes of the physics). Variants switch on the terms the shipped files leave off: unsteady lift, leading-edge
 suction, a constant plus oscillating current, and a lifting-area scale.
 """
 
