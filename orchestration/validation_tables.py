@@ -25,6 +25,7 @@ from typing import Callable
 import numpy as np
 
 from raybot_fmu.cli import main as raybot_fmu
+from raybot_fmu.experiments.glide import LEVEL_PITCH_DEG, regime
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,19 +65,18 @@ def power_law(angle_deg: np.ndarray, speed: np.ndarray) -> tuple[float, float, f
     return float(np.exp(log_a)), float(b), float(np.sqrt(np.mean(residual ** 2)))
 
 
-LEVEL_PITCH_DEG = 10.0
-
-
 def fig5_table(out: Path) -> str:
-    """Glide angle, speed along the path, pitch and steadiness per ballast position; the power law U = a theta^b
+    """Glide angle, speed along the path, pitch and regime per ballast position; the power law U = a theta^b
     fitted over the steady glides with the disc level (the seed's rays glide level; a steady nose-down dive or a
-    nose-up parachute is another regime)."""
+    nose-up fall is another regime: experiments.glide.regime)."""
     c = read_csv(out / "glide.csv")
-    lines = ["| x_b [m] | glide angle [deg] | speed [m/s] | pitch (+ nose down) [deg] | steady |",
+    rows = [dict(zip(c, values)) for values in zip(*c.values())]
+    regimes = np.array([regime(row) for row in rows])
+    lines = ["| x_b [m] | glide angle [deg] | speed [m/s] | pitch (+ nose down) [deg] | regime |",
              "|---|---|---|---|---|"]
-    lines += [f"| {x:g} | {g:.1f} | {u:.3f} | {p:.1f} | {'yes' if s else 'no'} |" for x, g, u, p, s in
-              zip(c["ballast_x_m"], c["glide_angle_deg"], c["glide_speed_m_s"], c["pitch_deg"], c["steady"])]
-    level = (c["steady"] > 0) & (np.abs(c["pitch_deg"]) < LEVEL_PITCH_DEG)
+    lines += [f"| {r['ballast_x_m']:g} | {r['glide_angle_deg']:.1f} | {r['glide_speed_m_s']:.3f} | "
+              f"{r['pitch_deg']:.1f} | {name} |" for r, name in zip(rows, regimes)]
+    level = regimes == "glide"
     if level.sum() >= 2:
         a, b, rms = power_law(c["glide_angle_deg"][level], c["glide_speed_m_s"][level])
         lines += ["", f"Power law over the {level.sum()} steady glides with the disc level (|pitch| < "

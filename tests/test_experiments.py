@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from raybot_fmu.experiments.glide import sweep_glide
+from raybot_fmu.experiments.glide import regime, sweep_glide
 from raybot_fmu.experiments.maneuvers import REF, VEHICLES, maneuver_spec, run_maneuvers, schedule
 from raybot_fmu.spatial import quat_to_euler
 from raybot_fmu.system import compile_system, default_references, simulate_system
@@ -60,10 +60,19 @@ def test_glide_speed_falls_as_the_glide_angle_rises():
     # Munk moment counted once no trim exists from ~6 cm on: the ray pitches over (docs/validation.md).
     rows = sweep_glide("raybot_full", [0.0, 0.04], duration=20.0, window=3.0, dt=5e-3, jobs=2)
     steep, shallow = rows
-    assert steep["steady"] and abs(steep["pitch_deg"]) < 2.0
+    assert steep["steady"] and steep["level"] and abs(steep["pitch_deg"]) < 2.0
     assert steep["glide_angle_deg"] > shallow["glide_angle_deg"] + 30.0
     assert steep["glide_speed_m_s"] * 1.2 < shallow["glide_speed_m_s"]  # Fig. 5C: speed inversely related to angle
     assert all(r["glide_angle_deg"] > 0 for r in rows)  # negatively buoyant: it descends
+
+
+def test_a_steady_run_is_a_glide_only_with_the_disc_level():
+    """Fig. 5's classes: a steady run pitched 72 deg nose down (the 8 cm ballast) is a dive, not a glide."""
+    row = {"steady": 1, "pitch_deg": 0.4}
+    assert regime({**row, "level": 1}) == "glide"
+    assert regime({**row, "pitch_deg": 71.7, "level": 0}) == "dive"
+    assert regime({**row, "pitch_deg": -33.2, "level": 0}) == "nose-up fall"
+    assert regime({**row, "steady": 0, "level": 1}) == "not steady"
 
 
 def test_tail_bias_turns_the_ray():

@@ -50,10 +50,10 @@ def test_fig5_table_fits_the_power_law_over_the_steady_level_glides_only(tmp_pat
     speed[4] = 1.1  # a steady nose-down dive (pitch 70 deg) off the law: not fitted
     write_csv(tmp_path / "glide.csv", {"ballast_x_m": [0.1, 0.05, 0.0, 0.12, 0.08], "glide_angle_deg": angle,
                                        "glide_speed_m_s": speed, "pitch_deg": [1, 2, 3, 30, 70],
-                                       "steady": [1, 1, 1, 0, 1]})
+                                       "steady": [1, 1, 1, 0, 1], "level": [1, 1, 1, 0, 0]})
     table = vt.fig5_table(tmp_path)
-    assert f"| 0.05 | 40.0 | {0.3 * 40 ** -0.1:.3f} | 2.0 | yes |" in table
-    assert "| 0.12 | 60.0 | 0.500 | 30.0 | no |" in table and "| 0.08 | 70.0 | 1.100 | 70.0 | yes |" in table
+    assert f"| 0.05 | 40.0 | {0.3 * 40 ** -0.1:.3f} | 2.0 | glide |" in table
+    assert "| 0.12 | 60.0 | 0.500 | 30.0 | not steady |" in table and "| 0.08 | 70.0 | 1.100 | 70.0 | dive |" in table
     assert "over the 3 steady glides with the disc level (|pitch| < 10°; 20–80°): U = 0.300 θ^-0.100" in table
     assert "rms residual 0.0 %" in table
 

@@ -59,16 +59,23 @@ def plot_tailbeat_sweep(table: np.ndarray, path: Path, vehicle: str) -> Path:
     return _save(fig, f"{vehicle}: tailbeat sweep (seed Fig. 10)", path)
 
 
-def plot_glide(table: np.ndarray, path: Path, vehicle: str) -> Path:
-    """Seed Fig. 5C: speed along the glide path vs glide angle, one point per ballast trim (hollow: not steady)."""
-    x_b, gamma, speed, pitch, steady = table.T
-    steady = steady > 0
-    order = np.argsort(gamma[steady])
+def plot_glide(table: np.ndarray, regimes: list[str], path: Path, vehicle: str) -> Path:
+    """Seed Fig. 5C: speed along the path vs glide angle, one point per ballast trim (columns x_b, angle, speed),
+    marked by its regime: steady glides with the disc level joined; steady dives, nose-up falls and unsteady
+    runs as separate markers (they are not glides)."""
+    x_b, gamma, speed = table.T
+    regimes = np.array(regimes)
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(gamma[steady][order], speed[steady][order] * 100, "o-", color="tab:blue", label="steady glide")
-    if not steady.all():
-        ax.plot(gamma[~steady], speed[~steady] * 100, "o", mfc="none", color="tab:red",
-                label="not steady within the run")
+    styles = {"glide": ("o-", "tab:blue", "steady glide, disc level"),
+              "dive": ("v", "tab:purple", "steady dive, nose down (not a glide)"),
+              "nose-up fall": ("^", "tab:green", "steady fall, nose up (not a glide)"),
+              "not steady": ("o", "tab:red", "not steady within the run")}
+    for name, (style, color, label) in styles.items():
+        pick = regimes == name
+        if pick.any():
+            order = np.argsort(gamma[pick])
+            ax.plot(gamma[pick][order], speed[pick][order] * 100, style, color=color, label=label,
+                    mfc=color if name == "glide" else "none")
     ax.legend(loc="upper right", fontsize="small")
     for g, u, x in zip(gamma, speed, x_b):
         ax.annotate(f"x_b {x * 100:+.0f} cm", (g, u * 100), textcoords="offset points", xytext=(4, 4), fontsize=8)

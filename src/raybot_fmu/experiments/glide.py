@@ -7,7 +7,8 @@ steady glide; over the last `window` seconds we measure the glide angle gamma = 
 central body's inertial velocity (positive = descending) and the speed along the path |v|. A glide is
 `steady` when the path speed's linear trend over the window changes it by less than STEADY_TOLERANCE: a
 trim too nose-heavy for the disc's centre of pressure to balance does not glide, it keeps pitching over
-and speeding up.
+and speeding up. A steady run is a *glide* only with the disc `level` (mean |pitch| < LEVEL_PITCH_DEG), as the
+seed's rays glide; steady with the nose far down it is a dive, with the nose far up a nose-up fall (`regime`).
 """
 
 from __future__ import annotations
@@ -25,8 +26,18 @@ from ..vehicle import PayloadSpec, with_payloads
 from ..vehicle.overrides import read_document
 from .runner import write_rows
 
-COLUMNS = ("ballast_x_m", "glide_angle_deg", "glide_speed_m_s", "pitch_deg", "steady")
+COLUMNS = ("ballast_x_m", "glide_angle_deg", "glide_speed_m_s", "pitch_deg", "steady", "level")
 STEADY_TOLERANCE = 0.05  # relative change of the path speed over the window
+LEVEL_PITCH_DEG = 10.0  # |mean pitch| of a level disc
+
+
+def regime(row) -> str:
+    """'glide' (steady, disc level), 'dive' (steady, nose down), 'nose-up fall' (steady, nose up) or 'not steady'."""
+    if not row["steady"]:
+        return "not steady"
+    if row["level"]:
+        return "glide"
+    return "dive" if row["pitch_deg"] > 0 else "nose-up fall"
 
 
 def glide(spec, ballast_x: float = 0.0, ballast_mass: float = 0.6, depth: float = 3.0, duration: float = 10.0,
@@ -52,7 +63,7 @@ def glide(spec, ballast_x: float = 0.0, ballast_mass: float = 0.6, depth: float 
     metrics = {"ballast_x_m": ballast_x, "glide_angle_deg": float(np.degrees(np.arctan2(
                    -v_inertial[2], np.linalg.norm(v_inertial[:2])))),
                "glide_speed_m_s": float(np.linalg.norm(v_inertial)), "pitch_deg": float(pitch),
-               "steady": int(abs(trend) < STEADY_TOLERANCE * speed.mean())}
+               "steady": int(abs(trend) < STEADY_TOLERANCE * speed.mean()), "level": int(abs(pitch) < LEVEL_PITCH_DEG)}
     return metrics, {k: out[k] for k in ("time", "r", "q", "nu")}
 
 
@@ -68,8 +79,9 @@ def sweep_glide(vehicle, positions, ballast_mass: float = 0.6, depth: float = 3.
 
 
 def write_glide(rows: list[dict], out_dir: Path, vehicle: str) -> tuple[Path, Path]:
-    """DIR/glide.csv and DIR/glide.png (speed along the path vs glide angle, seed Fig. 5C)."""
+    """DIR/glide.csv and DIR/glide.png (speed along the path vs glide angle, seed Fig. 5C, marked by regime)."""
     from ..plots import plot_glide
 
     csv = out_dir / "glide.csv"
-    return csv, plot_glide(write_rows(rows, COLUMNS, csv), out_dir / "glide.png", vehicle)
+    table = write_rows(rows, COLUMNS, csv)
+    return csv, plot_glide(table[:, :3], [regime(r) for r in rows], out_dir / "glide.png", vehicle)
