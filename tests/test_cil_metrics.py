@@ -90,7 +90,7 @@ def test_current_scenario_is_skipped_with_its_reason_on_a_still_water_plant_and_
     current, saturation = scenario("current"), scenario("saturation")
     runnable, skipped = applicable([current, saturation], contract, moving_water=False)
     assert runnable == [saturation]
-    assert skipped == [(current, "n/a: needs a current in the vehicle file ([environment] current; without one the "
-                                 "plant has none)")]
+    assert skipped == [(current, "n/a: needs the current terms in the plant ([environment] current, or "
+                                 "current_terms = true, in the vehicle file; still water has none)")]
     runnable, skipped = applicable([current, saturation], contract, moving_water=True)
     assert runnable == [current, saturation] and skipped == []

@@ -156,7 +156,7 @@ def test_depth_gain_set_at_configure_equals_a_rebuild_from_the_edited_spec():
     ("actuator", "raybot_tail", {"tendon.stiffness": math.nan}, "tendon.stiffness", "finite"),
     ("actuator", "raybot_tail", {"servo.travel": 4.0}, "servo.travel", "pi"),
     ("hydro", "raybot_tail", {"water_density": 0.0}, "water_density", "> 0"),
-    ("hydro", "raybot_tail", {"current[1]": 0.1}, "current[1]", "no current"),
+    ("hydro", "raybot_full", {"current[1]": 0.1}, "current[1]", "no current"),
     ("hydro", "raybot_full", {"disc.drag_linear[3]": -2.0}, "disc.drag_linear[3]", ">= 0"),
     ("hydro", "raybot_full", {"disc.stall_angle": 2.0}, "disc.stall_angle", "pi/2"),
     ("controller", "raybot_tail", {"frequency_time_constant": 0.0}, "frequency_time_constant", "stay positive"),

@@ -58,11 +58,13 @@ class ScenarioResult:
 
 def why_not(scenario: Scenario, contract, moving_water: bool) -> str | None:
     """Why the scenario cannot run on this plant and controller (None: it can): a depth scenario needs depth-loop
-    commands in the contract; a current needs the current terms, built only when the vehicle file sets a current."""
+    commands in the contract; a current needs the current terms, built only when the vehicle file sets a current
+    or keeps it as a parameter ([environment] current_terms = true)."""
     if scenario.needs_depth and len(contract.commands) <= 1:
         return "n/a: needs depth-loop commands in the contract"
     if any(scenario.current) and not moving_water:
-        return "n/a: needs a current in the vehicle file ([environment] current; without one the plant has none)"
+        return ("n/a: needs the current terms in the plant ([environment] current, or current_terms = true, in the "
+                "vehicle file; still water has none)")
     return None
 
 

@@ -52,8 +52,9 @@ def added_mass_matrix(body: str, p: Mapping) -> np.ndarray:
 
 
 def moving_water(env: EnvironmentSpec) -> bool:
-    """A current (constant or varying) is set, or traced (structure of the loads)."""
-    return env.current.dtype == object or bool(np.any(env.current != 0) or np.any(env.current_amplitude != 0))
+    """A current (constant or varying) is set, kept as a parameter (`current_terms`) or traced (structure of the loads)."""
+    return env.current.dtype == object or env.current_terms or bool(np.any(env.current != 0)
+                                                                      or np.any(env.current_amplitude != 0))
 
 
 def _rule(key: str, shapeless: bool = False, net_of_munk: bool = False) -> str:

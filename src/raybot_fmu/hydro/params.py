@@ -34,6 +34,7 @@ class EnvironmentSpec:
     current_amplitude: np.ndarray = field(default_factory=lambda: np.zeros(3))  # m/s, per inertial axis
     current_frequency: np.ndarray = field(default_factory=lambda: np.zeros(3))  # Hz, per inertial axis
     current_phase: np.ndarray = field(default_factory=lambda: np.zeros(3))  # rad, per inertial axis
+    current_terms: bool = False  # keep the current terms with a zero current: `current` stays a settable parameter
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,8 @@ def parse_environment(table: Table | None) -> EnvironmentSpec:
         current=table.get_array("current", (3,), np.zeros(3)),
         current_amplitude=table.get_array("current_amplitude", (3,), np.zeros(3)),
         current_frequency=table.get_array("current_frequency", (3,), np.zeros(3), nonnegative=True),
-        current_phase=table.get_array("current_phase", (3,), np.zeros(3)))
+        current_phase=table.get_array("current_phase", (3,), np.zeros(3)),
+        current_terms=table.get_bool("current_terms", False))
     still = (env.current_frequency == 0) & (env.current_amplitude != 0)
     if np.any(still):
         axis = "xyz"[int(np.argmax(still))]
