@@ -25,27 +25,29 @@ def sweep():
 
 def test_tail_amplitude_falls_with_frequency(sweep):
     amplitude = [sweep[f]["tail_amplitude_m"] for f in (1.0, 1.5, 2.0, 3.0)]
-    # Fig. 10 top; measured 0.159, 0.103, 0.069, 0.036 m: the passive caudal segment swings against the tail root
+    # Fig. 10 top; measured 0.136, 0.092, 0.071, 0.048 m: the passive caudal segment lags the tail root
     assert amplitude[0] > amplitude[1] > amplitude[2] > amplitude[3]
     assert 0.03 < amplitude[0] < 0.3  # centimetres at the tip, less than the 0.3 m tail could sweep
 
 
-def test_cruising_speed_rises_with_frequency_below_the_tail_resonance_and_strouhal_in_the_swimming_range(sweep):
-    # Fig. 10 bottom, 0.5 -> 1 Hz: measured 0.125 -> 0.303 m/s (about as f). Above ~1 Hz the speed levels off
-    # (0.314, 0.298, 0.260 here, still accelerating at 3 Hz; 0.321, 0.315, 0.299 m/s over 20-30 s): the
-    # issue's "rising up to the servo's limit" does not hold there (docs/validation.md)
-    assert sweep[1.0]["cruise_speed_m_s"] > 1.8 * sweep[0.5]["cruise_speed_m_s"] > 0.1
+def test_cruising_speed_rises_with_frequency_up_to_the_servo_limit_and_strouhal_in_the_swimming_range(sweep):
+    # Fig. 10 bottom: measured 0.137, 0.286, 0.310, 0.324, 0.341 m/s at 0.5, 1, 1.5, 2, 3 Hz (3 Hz at 0.3 rad is the
+    # servo's rate limit). With the caudal fin's strip-theory added mass (before 2026-12-17) the speed levelled off
+    # above 1.5 Hz and fell (0.314, 0.298, 0.260 here): the fin's 3-D added mass is half of it (docs/validation.md)
+    speed = [sweep[f]["cruise_speed_m_s"] for f in (0.5, 1.0, 1.5, 2.0, 3.0)]
+    assert speed[1] > 1.8 * speed[0] > 0.1
+    assert speed[1] < speed[2] < speed[3] < speed[4]
     row = sweep[2.0]
     assert row["strouhal"] == pytest.approx(2.0 * row["tail_amplitude_m"] / row["cruise_speed_m_s"])
     # with the caudal fin's reactive thrust (Lighthill) the ray swims at the Strouhal numbers of swimming
-    # animals and robots, 0.2-0.8 (measured 0.52, 0.49, 0.47, 0.41 at 1-3 Hz; 1.2-2.3 with the quasi-steady
+    # animals and robots, 0.2-0.8 (measured 0.48, 0.45, 0.44, 0.42 at 1-3 Hz; 1.2-2.3 with the quasi-steady
     # loads alone, docs/validation.md)
     assert all(0.2 < sweep[f]["strouhal"] < 0.8 for f in (1.0, 1.5, 2.0, 3.0))
 
 
 def test_swim_at_1_5_hz_holds_pitch_and_height_without_porpoising():
     """Munk moment counted once (cp_net_of_munk): over the last 6 s of a 20 s swim the disc's pitch varies by
-    0.06 deg and its height by 0.05 mm (measured); with the Munk moment counted twice (the option off) the same
+    0.05 deg and its height by 0.04 mm (measured); with the Munk moment counted twice (the option off) the same
     swim porpoises, 25.9 deg and 23 mm."""
     model, out = swim("raybot_tail", 1.5, 0.3, 20.0, 2.5e-3)
     keep = out["time"] >= out["time"][-1] - 6.0
