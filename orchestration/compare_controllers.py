@@ -50,8 +50,8 @@ def main() -> None:
     for label, fmu in fmus.items():  # `cil` ends its process: one child per controller
         print(f"\n## {label}", flush=True)
         pid = os.fork()
-        if pid == 0:
-            cli(["cil", args.vehicle, str(fmu), "--out", str(args.out / label)])
+        if pid == 0:  # the child ends here whatever `cil` returns (else it would wait on its own helpers)
+            os._exit(cli(["cil", args.vehicle, str(fmu), "--out", str(args.out / label)]))
         _, status = os.waitpid(pid, 0)
         print(f"exit status {os.waitstatus_to_exitcode(status)}", flush=True)
     sys.exit(0)

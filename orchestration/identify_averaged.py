@@ -25,10 +25,11 @@ from raybot_fmu.study.engine import run_points
 from raybot_fmu.vehicle import load_vehicle
 
 # (f [Hz], A [rad]), b = 0, by the vehicle's amplitude A_v. At A_v = 0.3: f A <= 0.3 Hz rad. With the caudal fin's
-# reactive thrust the passive caudal segment swings against the tail root above ~1 Hz, and the speed stops rising
-# with f: at A = 0.3, 1, 1.25 and 1.5 Hz reach 0.309, 0.321, 0.321 m/s from rest (measured 2026-12-17; below 1 Hz it
-# rises about as f, 0.141 m/s at 0.5 Hz), which u_dot = a (f A)^2 - d u|u| cannot follow (surge R^2 0.27 on the
-# older grid up to f A = 0.45), so the fit and the designs stay on the rising branch. At A_v = 0.5 (raybot_dive):
+# reactive thrust and its strip-theory added mass the passive caudal segment swung against the tail root above ~1 Hz
+# and the speed stopped rising with f (0.309, 0.321, 0.321 m/s at A = 0.3, 1, 1.25, 1.5 Hz; measured 2026-12-17),
+# which u_dot = a (f A)^2 - d u|u| cannot follow (surge R^2 0.27 on the older grid up to f A = 0.45), so the fit and
+# the designs stay on the rising branch. With the fin's 3-D added mass the speed rises to 3 Hz but bends over
+# (0.297, 0.315, 0.328 m/s at 1, 1.5, 2 Hz: far from (f A)^2); the grid is kept. At A_v = 0.5 (raybot_dive):
 # f A <= 0.75, below the servo's no-load 2 pi f A <= 5.24 rad/s, and A <= 0.5: at A = 0.6 the run diverges at
 # dt = 5 ms ((1.0, 0.6) within 2.4 s, (1.25, 0.6) later; measured with the quasi-steady model).
 SURGE = {0.3: [(0.5, 0.3), (0.75, 0.3), (1.0, 0.3), (0.75, 0.2), (0.5, 0.45)],
