@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from raybot_fmu.experiments.glide import sweep_glide
+from raybot_fmu.experiments.glide import regime, sweep_glide
 from raybot_fmu.experiments.maneuvers import REF, VEHICLES, maneuver_spec, run_maneuvers, schedule
 from raybot_fmu.spatial import quat_to_euler
 from raybot_fmu.system import compile_system, default_references, simulate_system
@@ -27,27 +27,29 @@ def sweep():
 
 def test_tail_amplitude_falls_with_frequency(sweep):
     amplitude = [sweep[f]["tail_amplitude_m"] for f in (1.0, 1.5, 2.0, 3.0)]
-    # Fig. 10 top; measured 0.159, 0.103, 0.069, 0.036 m: the passive caudal segment swings against the tail root
+    # Fig. 10 top; measured 0.136, 0.092, 0.071, 0.048 m: the passive caudal segment lags the tail root
     assert amplitude[0] > amplitude[1] > amplitude[2] > amplitude[3]
     assert 0.03 < amplitude[0] < 0.3  # centimetres at the tip, less than the 0.3 m tail could sweep
 
 
-def test_cruising_speed_rises_with_frequency_below_the_tail_resonance_and_strouhal_in_the_swimming_range(sweep):
-    # Fig. 10 bottom, 0.5 -> 1 Hz: measured 0.125 -> 0.303 m/s (about as f). Above ~1 Hz the speed levels off
-    # (0.314, 0.298, 0.260 here, still accelerating at 3 Hz; 0.321, 0.315, 0.299 m/s over 20-30 s): the
-    # issue's "rising up to the servo's limit" does not hold there (docs/validation.md)
-    assert sweep[1.0]["cruise_speed_m_s"] > 1.8 * sweep[0.5]["cruise_speed_m_s"] > 0.1
+def test_cruising_speed_rises_with_frequency_up_to_the_servo_limit_and_strouhal_in_the_swimming_range(sweep):
+    # Fig. 10 bottom: measured 0.137, 0.286, 0.310, 0.324, 0.341 m/s at 0.5, 1, 1.5, 2, 3 Hz (3 Hz at 0.3 rad is the
+    # servo's rate limit). With the caudal fin's strip-theory added mass (before 2026-12-17) the speed levelled off
+    # above 1.5 Hz and fell (0.314, 0.298, 0.260 here): the fin's 3-D added mass is half of it (docs/validation.md)
+    speed = [sweep[f]["cruise_speed_m_s"] for f in (0.5, 1.0, 1.5, 2.0, 3.0)]
+    assert speed[1] > 1.8 * speed[0] > 0.1
+    assert speed[1] < speed[2] < speed[3] < speed[4]
     row = sweep[2.0]
     assert row["strouhal"] == pytest.approx(2.0 * row["tail_amplitude_m"] / row["cruise_speed_m_s"])
     # with the caudal fin's reactive thrust (Lighthill) the ray swims at the Strouhal numbers of swimming
-    # animals and robots, 0.2-0.8 (measured 0.52, 0.49, 0.47, 0.41 at 1-3 Hz; 1.2-2.3 with the quasi-steady
+    # animals and robots, 0.2-0.8 (measured 0.48, 0.45, 0.44, 0.42 at 1-3 Hz; 1.2-2.3 with the quasi-steady
     # loads alone, docs/validation.md)
     assert all(0.2 < sweep[f]["strouhal"] < 0.8 for f in (1.0, 1.5, 2.0, 3.0))
 
 
 def test_swim_at_1_5_hz_holds_pitch_and_height_without_porpoising():
     """Munk moment counted once (cp_net_of_munk): over the last 6 s of a 20 s swim the disc's pitch varies by
-    0.06 deg and its height by 0.05 mm (measured); with the Munk moment counted twice (the option off) the same
+    0.05 deg and its height by 0.04 mm (measured); with the Munk moment counted twice (the option off) the same
     swim porpoises, 25.9 deg and 23 mm."""
     model, out = swim("raybot_tail", 1.5, 0.3, 20.0, 2.5e-3)
     keep = out["time"] >= out["time"][-1] - 6.0
@@ -63,10 +65,19 @@ def test_glide_speed_falls_as_the_glide_angle_rises():
     rows, failed = sweep_glide("raybot_full", [0.0, 0.04], duration=20.0, window=3.0, dt=5e-3, jobs=2)
     assert not failed
     steep, shallow = rows
-    assert steep["steady"] and abs(steep["pitch_deg"]) < 2.0
+    assert steep["steady"] and steep["level"] and abs(steep["pitch_deg"]) < 2.0
     assert steep["glide_angle_deg"] > shallow["glide_angle_deg"] + 30.0
     assert steep["glide_speed_m_s"] * 1.2 < shallow["glide_speed_m_s"]  # Fig. 5C: speed inversely related to angle
     assert all(r["glide_angle_deg"] > 0 for r in rows)  # negatively buoyant: it descends
+
+
+def test_a_steady_run_is_a_glide_only_with_the_disc_level():
+    """Fig. 5's classes: a steady run pitched 72 deg nose down (the 8 cm ballast) is a dive, not a glide."""
+    row = {"steady": 1, "pitch_deg": 0.4}
+    assert regime({**row, "level": 1}) == "glide"
+    assert regime({**row, "pitch_deg": 71.7, "level": 0}) == "dive"
+    assert regime({**row, "pitch_deg": -33.2, "level": 0}) == "nose-up fall"
+    assert regime({**row, "steady": 0, "level": 1}) == "not steady"
 
 
 def test_tail_bias_turns_the_ray():
@@ -124,7 +135,8 @@ def test_maneuver_csv_holds_every_body_pose_which_the_viewer_reads(tmp_path):
     from raybot_fmu.experiments.maneuvers import write_maneuvers
     from raybot_fmu.viewer.recording import read_recording
 
-    (turn,) = run_maneuvers(None, duration=0.2, dt=2.5e-3, names=("turn",), jobs=1)
+    (turn,), failed = run_maneuvers(None, duration=0.2, dt=2.5e-3, names=("turn",), jobs=1)
+    assert not failed
     csv, _ = write_maneuvers([turn], tmp_path)
     recording = read_recording(csv)
     spec = load_vehicle("raybot_full")
