@@ -377,7 +377,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
         for k in range(n_steps):
             t = t0 + k * h
             dt = min(h, t_end - t)
-            full = observe is not None or (k + 1) % every == 0 or k + 1 == n_steps  # a row is recorded
+            recorded = (k + 1) % every == 0 or k + 1 == n_steps
+            full = recorded or observe is not None  # every output read: a row is recorded, or observed
             if jacobi:
                 for u in sequence:
                     put(u, t)
@@ -393,7 +394,7 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
             if not np.all(np.isfinite(y)):
                 bad = next(u for u in units.values() if not np.all(np.isfinite(y[u.out_slice])))
                 raise CosimError(bad.name, t + dt, "fmi2GetReal", "non-finite outputs", log.lines.get(bad.name, []))
-            if (k + 1) % every == 0 or k + 1 == n_steps:
+            if recorded:
                 record(t + dt)
             if observe is not None:
                 observe(out_names, t + dt, y)
