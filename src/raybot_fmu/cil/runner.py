@@ -261,13 +261,12 @@ def run_suite(controller_fmu: Path, vehicle: str, scenarios: Sequence[Scenario] 
 
 def table(results: Sequence[ScenarioResult], skipped: Sequence[tuple] = ()) -> str:
     """The PASS/FAIL table (metrics, then the failed thresholds)."""
-    cols = METRICS
     head = f"{'scenario':<14s} {'rise [s]':>9s} {'settle [s]':>10s} {'overshoot':>9s} {'RMS err':>9s} " \
            f"{'effort':>8s} {'violation':>9s}  result"
     lines = [head, "-" * len(head)]
     for r in results:
         cells = [f"{r.metrics[c]:.3g}" if c in r.metrics and math.isfinite(r.metrics[c]) else
-                 ("inf" if c in r.metrics else "-") for c in cols]
+                 ("inf" if c in r.metrics else "-") for c in METRICS]
         verdict = f"ERROR: {r.error}" if r.error else "PASS" if r.passed else "FAIL: " + "; ".join(r.failures)
         lines.append(f"{r.scenario.name:<14s} {cells[0]:>9s} {cells[1]:>10s} {cells[2]:>9s} {cells[3]:>9s} "
                      f"{cells[4]:>8s} {cells[5]:>9s}  {verdict}")
