@@ -30,6 +30,7 @@ BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 WINDOW = (1280, 960)  # the browser's window: every render must fit in it
 CONNECT_TIMEOUT = 90.0  # s for the browser to start and open the scene (first start compiles its shaders)
 PROFILE_PREFIX = "raybot_chromium_"  # + "<owner pid>_": the browser's profile folder in the temporary folder
+PROFILE_PATIENCE = 10.0  # s to retry removing the profile while the browser's children still write into it
 PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h): the signal a process gets when its parent thread ends
 
 
@@ -71,7 +72,8 @@ def headless_client(server):
                           "needs one (Debian: apt-get install chromium)")
     before = set(server.get_clients())
     remove_stale_profiles()
-    with tempfile.TemporaryDirectory(prefix=f"{PROFILE_PREFIX}{os.getpid()}_") as profile:
+    profile = Path(tempfile.mkdtemp(prefix=f"{PROFILE_PREFIX}{os.getpid()}_"))
+    try:
         process = subprocess.Popen(
             [browser, "--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
              "--disable-gpu-sandbox", "--no-first-run", "--mute-audio", f"--user-data-dir={profile}",
@@ -94,6 +96,22 @@ def headless_client(server):
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
+    finally:
+        _remove_profile(profile)
+
+
+def _remove_profile(folder: Path, patience: float = PROFILE_PATIENCE) -> None:
+    """Remove the browser's profile folder. The browser's own child processes end shortly after it and may still
+    write into the folder meanwhile (rmtree then fails: "Directory not empty"), so a failed removal is retried for
+    `patience` s; what is still left then goes with remove_stale_profiles once this process has ended."""
+    deadline = time.monotonic() + patience
+    while folder.exists():
+        try:
+            shutil.rmtree(folder)
+        except OSError:
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.1)
 
 
 def look(client, position, target, fov: float) -> None:
