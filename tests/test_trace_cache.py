@@ -18,6 +18,7 @@ import raybot_fmu
 from raybot_fmu import compiled
 from raybot_fmu.compiled import Recipe, content_key, loaded, source_digest
 from raybot_fmu.errors import RaybotError
+from raybot_fmu.fmi.native import build_native_fmu
 from raybot_fmu.multibody import fmu as dynamics_fmu
 from raybot_fmu.multibody.engine import step_function
 from raybot_fmu.multibody.model import compile_model, constant_pattern, constants, initial_state
@@ -158,6 +159,24 @@ def test_the_dynamics_component_configures_from_the_cache_without_tracing(tmp_pa
     assert np.array_equal(second.step(0.0, 1e-3, u), first.step(0.0, 1e-3, u))
     with pytest.raises(RaybotError, match="mass"):  # a refusal names its rule from the record
         second.configure({**start, f"{MODEL.body_names[0]}.mass": -1.0})
+
+
+def test_a_native_fmu_built_before_is_found_by_its_recipe_without_tracing(tmp_path, monkeypatch):
+    monkeypatch.setenv("RAYBOT_FMU_CACHE", str(tmp_path / "cache"))
+    vehicle = Path(raybot_fmu.__file__).parent / "vehicle" / "examples" / "pendulum.toml"
+    lines = []
+    first = build_native_fmu(dynamics_fmu.make_component(vehicle), "RigidBodyDynamics", tmp_path / "a", "pendulum",
+                             echo=lines.append)
+
+    def no_trace(model):
+        raise AssertionError("traced although the cache holds the FMU")
+    monkeypatch.setattr(dynamics_fmu, "step_function", no_trace)
+    again = build_native_fmu(dynamics_fmu.make_component(vehicle), "RigidBodyDynamics", tmp_path / "b", "pendulum",
+                             echo=lines.append)
+    assert again.read_bytes() == first.read_bytes() and lines[1].startswith("RigidBodyDynamics.fmu: from the cache")
+    with pytest.raises(AssertionError, match="traced although"):  # other content (here the description) is no hit
+        build_native_fmu(dynamics_fmu.make_component(vehicle), "RigidBodyDynamics", tmp_path / "c", "another text",
+                         echo=lines.append)
 
 
 def test_one_vehicle_file_read_from_two_folders_has_one_key_and_one_step_name(tmp_path):

@@ -17,7 +17,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..compiled import StepFunctions, flat_kernel, loaded
+from ..compiled import Recipe, StepFunctions, flat_kernel, loaded
 from ..errors import RaybotError
 from .ports import Port
 
@@ -49,6 +49,11 @@ class CompiledComponent:
         self.parameter_names = [p.name for p in self._ports if p.causality == "parameter"]
         self._compiled = self._configure = self._step = None
         self.status = np.zeros(2)
+
+    @property
+    def recipe(self) -> Recipe | None:
+        """The Recipe the StepFunctions are traced from (what keys their trace), None when given traced."""
+        return self._recipe if isinstance(self._recipe, Recipe) else None
 
     @property
     def functions(self) -> StepFunctions:
