@@ -170,10 +170,15 @@ def step_functions(spec: ActuatorSpec, time_step: float, n: int | None = None):
     return whole_step("tendon_servo_actuator", table, 2, len(model.input_names), configure, step)
 
 
-def _compiled_step(model: ActuatorModel, n: int) -> Kernel:
-    """The model's whole step with n sub-steps compiled, kept on it (p = the model's own parameter values)."""
+def compiled_step(model: ActuatorModel, n: int) -> Kernel:
+    """The model's whole step with n sub-steps compiled, kept on it (p: parameter_values(model.spec))."""
     return model._kept(f"_compiled_step_{n}",
                        lambda: flat_kernel(loaded(Recipe(step_functions, (model.spec, n * model.max_substep, n))).step))
+
+
+def step_substeps(model: ActuatorModel, dt: float) -> int:
+    """The sub-steps of the compiled step of size dt: substeps(model, dt) for the DC motor, else 1."""
+    return substeps(model, dt) if model.spec.servo.model == "dc_motor" else 1
 
 
 def _check_inputs(model: ActuatorModel, command, q, qdot, dt, t) -> None:
@@ -195,7 +200,7 @@ def actuator_step(model: ActuatorModel, state: ActuatorState, command: float, jo
     q = np.asarray(joint_angles, dtype=float).reshape(-1)
     qdot = np.asarray(joint_rates, dtype=float).reshape(-1)
     _check_inputs(model, float(command), q, qdot, dt, t)
-    step = _compiled_step(model, substeps(model, dt) if model.spec.servo.model == "dc_motor" else 1)
+    step = compiled_step(model, step_substeps(model, dt))
     x, y, _ = step([state.servo_angle, state.servo_rate], np.concatenate([[command], q, qdot]),
                    model._kept("_compiled_parameters", lambda: parameter_values(model.spec)), dt)
     k, m = len(q), len(model.output_names) - len(q) - 9

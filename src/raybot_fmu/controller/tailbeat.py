@@ -184,8 +184,8 @@ def step_functions(spec: ControllerSpec, time_step: float):
     return whole_step("tailbeat_controller", table, N_STATE, n_m + len(REFERENCE_NAMES), configure, step)
 
 
-def _compiled_step(model: ControllerModel) -> Kernel:
-    """The model's whole step compiled, kept on it (p = the model's own parameter values)."""
+def compiled_step(model: ControllerModel) -> Kernel:
+    """The model's whole step compiled, kept on it (p: parameter_values(model.spec))."""
     return model._kept("_compiled_step", lambda: flat_kernel(loaded(Recipe(step_functions, (model.spec, math.inf))).step))
 
 
@@ -209,5 +209,5 @@ def controller_step(model: ControllerModel, state: ControllerState, measurements
     """Advance over [t, t+dt] (the compiled `tailbeat_update`, parameters from the model's spec); commands at t+dt."""
     m, r = _check(model, measurements, references, dt, t)
     p = model._kept("_compiled_parameters", lambda: parameter_values(model.spec))
-    x, commands, _ = _compiled_step(model)(list(vars(state).values()), np.concatenate([m, r]), p, dt)
+    x, commands, _ = compiled_step(model)(list(vars(state).values()), np.concatenate([m, r]), p, dt)
     return ControllerState(*x.tolist()), commands.copy()

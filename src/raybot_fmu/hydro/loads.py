@@ -303,8 +303,8 @@ def step_functions(spec, time_step: float, start=None):
     return whole_step("hydrodynamic_loads", table, 1 + 2 * n, 13 * n, configure, lambda x, u, p, h: evaluate(p, x, u, h))
 
 
-def _compiled_step(model: HydroModel) -> Kernel:
-    """The model's whole step compiled, kept on it (p = its spec's parameter values)."""
+def compiled_step(model: HydroModel) -> Kernel:
+    """The model's whole step compiled, kept on it (p: parameter_values(model.spec))."""
     return model._kept("_compiled_step", lambda: flat_kernel(loaded(Recipe(step_functions, (model.spec, math.inf))).step))
 
 
@@ -340,6 +340,6 @@ def fluid_wrenches(model: HydroModel, t: float, r, q, v, w, filter_state: Filter
         index = model._kept("_compiled_lift_index", lambda: _lift_area_index(model))
         p = p.copy()
         p[index[index >= 0]] *= area_scale[index >= 0, 0]
-    x, y, _ = _compiled_step(model)(np.concatenate([[t], filter_state.lag.ravel()]),
+    x, y, _ = compiled_step(model)(np.concatenate([[t], filter_state.lag.ravel()]),
                                     np.hstack([r, q, v, w]).ravel(), p, dt)
     return y[:6 * n].reshape(n, 6).copy(), FilterState(x[1:].reshape(n, 2).copy())
