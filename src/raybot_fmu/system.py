@@ -31,7 +31,7 @@ from . import actuator as act
 from . import controller as ctl
 from .actuator.model import compiled_step as actuator_kernel, step_substeps
 from .actuator.parameters import parameter_values as actuator_parameters
-from .compiled import Kernel
+from .compiled import Kernel, loaded
 from .controller.parameters import parameter_values as controller_parameters
 from .controller.tailbeat import compiled_step as controller_kernel
 from .errors import DivergedError, InputValueError, refuse_non_finite
@@ -146,7 +146,7 @@ def _step_graph(model: SystemModel, dt: float, override: bool) -> casadi.Functio
     joint_commands = MX.sym("joint_commands", len(model.commanded))
     x_c, x_a, x_h, x_d = casadi.vertsplit(z, list(np.cumsum([0, n_c, n_a, n_h, n_d])))
     r, q, nu = x_d[:3 * N], x_d[3 * N:7 * N], x_d[7 * N:13 * N]
-    eta, rate = body.kernels.coordinates.function(r, q, nu)
+    eta, rate = loaded(body.kernels.coordinates.function)(r, q, nu)  # compiled: the same bits as the VM
     efforts = [MX(0.0)] * n_coords
     parts, servo_command, servo_angle, commands = [], MX(0.0), MX(0.0), MX(0, 1)
     if model.controller:
