@@ -391,8 +391,13 @@ def compile_c(sources: list[Path], out: Path, include: list[Path] = (), compiler
 def compiled_library(function: casadi.Function, cache_dir: Path | None = None) -> Path | None:
     """The shared library of the Function's C (CasADi's code generator), compiled on a miss and cached by that C
     source and C_FLAGS; None without a C compiler."""
-    source = c_source([function])
-    key = hashlib.sha256((source + repr(C_FLAGS)).encode()).hexdigest()[:24]
+    return cached_library(c_source([function]), cache_dir=cache_dir)
+
+
+def cached_library(source: str, include: tuple[Path, ...] = (), cache_dir: Path | None = None) -> Path | None:
+    """The shared library of the C `source` (compiled with C_FLAGS, the folders `include` searched for headers),
+    compiled on a miss and cached by the source, the flags and the include folders; None without a C compiler."""
+    key = hashlib.sha256((source + repr(C_FLAGS) + "".join(f"\0{d}" for d in include)).encode()).hexdigest()[:24]
     root = (cache_dir or default_cache_dir()) / "compiled"
     path = root / f"{key}.so"
     if not path.is_file():
@@ -402,7 +407,7 @@ def compiled_library(function: casadi.Function, cache_dir: Path | None = None) -
         with tempfile.TemporaryDirectory(prefix=f"{key}.", dir=root) as tmp:
             c = Path(tmp) / f"{key}.c"
             c.write_text(source)
-            built = compile_c([c], Path(tmp) / path.name)
+            built = compile_c([c], Path(tmp) / path.name, include=list(include))
             os.replace(built, path)
     return path
 

@@ -8,18 +8,24 @@ Algorithm (fixed communication step H, t_k = t0 + k H):
   outputs, doStep(t_k, H), getReal its outputs — later components see this step's outputs.
   Jacobi: setReal every component's inputs from the outputs at t_k, doStep all, getReal all.
   Between the steps that record a row (every `output_interval`; every step with `observe`), getReal
-  reads only the outputs that some input reads.
+  reads only the outputs that some input reads. Unconnected inputs given by `inputs(t)` are set
+  before each step.
   -> terminate -> freeInstance.
 Every getReal/setReal is one call per component with all its value references. A Discard,
-Error or Fatal from any FMU stops the run with a `CosimError` naming the component, the time
-and the FMU's own log lines.
+Error or Fatal from any FMU, or a non-finite output, stops the run with a `CosimError` naming the
+component, the time and the FMU's own log lines.
+
+The steps between two recorded rows run in C (fmi/cosim_loop.py: fmi/native/cosim_loop.c, the same
+calls and arithmetic, so the same bits) where a C compiler is found, else in Python (`python_steps`);
+Python keeps everything around them (rows, `observe` and `inputs`: then one step at a time, signals,
+progress). A stretch of steps lasts about CHUNK_SECONDS of wall time, so a signal ends the run promptly.
 
 Hostile input: the .ssp is read and checked (`ssp.read_ssp`: sources confined to the archive, elements,
 connections) and the run's times bounded (finite, at most MAX_STEPS communication steps) before anything
 is written; each FMU is copied out of the archive under a folder named by its index (never by its
 element name) inside one temporary raybot_master_* folder, removed on return, on an exception and on
-SIGTERM or SIGINT (noted, then SystemExit(128 + signal) after the FMI call under way). With `csv`, rows
-go to the file as they are computed (the Result then keeps only the times).
+SIGTERM or SIGINT (noted, then SystemExit(128 + signal) after the FMI call or the stretch of C steps
+under way). With `csv`, rows go to the file as they are computed (the Result then keeps only the times).
 """
 
 from __future__ import annotations
@@ -45,11 +51,19 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
 
 from ..errors import RaybotError
+from .cosim_loop import CSteps, c_loop
 from .ssp import SspError, read_parameter_set, read_ssp
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 MAX_STEPS = 10_000_000  # communication steps of one run (about a day of wall time at 10 ms per step)
+CHUNK_SECONDS = 0.05  # wall time of the steps run between two checks for a signal (and the progress bar)
+MAX_CHUNK = 100_000  # communication steps at most between two such checks
 FMUS_LOADED = [0]  # FMU binaries loaded into this process (the CLI ends such a process with os._exit)
+
+
+def status_label(status: int) -> str:
+    """'ok', 'warning', ... for an fmi2Status; the number itself when it is none of them."""
+    return STATUS[status] if 0 <= status < len(STATUS) else str(status)
 
 
 class CosimError(RaybotError):
@@ -124,7 +138,7 @@ class _Log:
         addLoggerProxy(byref(self.callbacks))  # formats the variadic message in C
 
     def _record(self, env, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        label = status_label(status)
         self.lines.setdefault(instance.decode(), []).append(f"[{label}] {message.decode(errors='replace')}")
 
 
@@ -246,7 +260,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
              output_interval: float | None = None, start_time: float | None = None,
              progress: bool | None = None, replace: Mapping[str, Path] | None = None,
              inputs: Callable[[float], Mapping[str, float]] | None = None, csv: Path | None = None,
-             observe: Callable[[Sequence[str], float, np.ndarray], None] | None = None) -> Result:
+             observe: Callable[[Sequence[str], float, np.ndarray], None] | None = None,
+             loop: str | None = None) -> Result:
     """Run the .ssp; returns the outputs of every component at each output interval.
 
     stop_time/step_size/start_time default to the SSD's DefaultExperiment; `order` is the
@@ -259,8 +274,12 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
     unconnected inputs, {'component.variable': value}, set before each step (and the initial exchange).
     `csv` streams the rows to that file instead of keeping them (Result.values then has no rows).
     `observe(names, t, y)` is called with all outputs y (names as in the Result) at the start and after every step
-    (the live viewer).
+    (the live viewer). `loop`: "c" the step loop in C (fmi/cosim_loop.py; RaybotError where it cannot be compiled),
+    "python" the master's own Python loop, None (default) C where a C compiler is found (or the loop is in the
+    build cache), else Python; Result.info["loop"] says which ran ("C" or "Python"), info["loop_note"] why not C.
     """
+    if loop not in (None, "c", "python"):
+        raise RaybotError(f"loop: must be 'c', 'python' or None, got {loop!r}")
     ssp = Path(ssp)
     system = read_ssp(ssp)
     t0 = system.start_time if start_time is None else float(start_time)
@@ -309,8 +328,7 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
             try:
                 result = f(*args)
             except FMICallException as error:
-                status = STATUS[error.status] if 0 <= error.status < len(STATUS) else str(error.status)
-                raise CosimError(unit.name, t, what, status, log.lines.get(unit.name, [])) from None
+                raise CosimError(unit.name, t, what, status_label(error.status), log.lines.get(unit.name, [])) from None
             except Exception:  # fmpy raises a plain Exception when fmi2Instantiate returns NULL
                 raise CosimError(unit.name, t, what, "failure", log.lines.get(unit.name, [])) from None
             _stop_if_signalled(caught)
@@ -346,18 +364,24 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
                 raise SspError(f"input '{key}' matches no variable of the system's components")
             driven.setdefault(element, []).append(variable)
 
-        def put(u: _Unit, now: float):
+        def put(u: _Unit):
             if u.in_vr:
                 call(u, "fmi2SetReal", u.fmu.setReal, u.in_vr, y[u.in_src].tolist())
-            if u.name in driven:
-                given = inputs(now)
-                call(u, "fmi2SetReal", u.fmu.setReal, [u.vr[v] for v in driven[u.name]],
-                     [float(given[f"{u.name}.{v}"]) for v in driven[u.name]])
+
+        def drive(now: float):
+            """setReal of the inputs that `inputs(now)` gives (before a step: no FMU sets them in between)."""
+            given = inputs(now)
+            for name, variables in driven.items():
+                u = units[name]
+                call(u, "fmi2SetReal", u.fmu.setReal, [u.vr[v] for v in variables],
+                     [float(given[f"{name}.{v}"]) for v in variables])
 
         for u in units.values():
             get(u)
         for u in units.values():
-            put(u, t0)
+            put(u)
+        if driven:
+            drive(t0)
 
         rows, times = [], []
 
@@ -372,37 +396,84 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
         if observe is not None:
             observe(out_names, t0, y)
         sequence = [units[n] for n in order]
+
+        def end_of(k: int) -> float:
+            """The time at the end of step k: t_k + min(H, t_end - t_k), t_k = t0 + k H."""
+            t_k = t0 + k * h
+            return t_k + min(h, t_end - t_k)
+
+        def python_steps(k_begin: int, k_end: int, full_last: bool) -> int | None:
+            """Steps k_begin <= k < k_end in Python (where the C loop is not there; the same calls and arithmetic):
+            every output read on the last step when full_last, else those an input reads. The step whose outputs
+            are not all finite, or None."""
+            nonlocal t
+            for k in range(k_begin, k_end):
+                t = t0 + k * h
+                dt = min(h, t_end - t)
+                full = full_last and k + 1 == k_end
+                if jacobi:
+                    for u in sequence:
+                        put(u)
+                    for u in sequence:
+                        call(u, "fmi2DoStep", u.fmu.doStep, t, dt)
+                    for u in sequence:
+                        get(u, full)
+                else:
+                    for u in sequence:
+                        put(u)
+                        call(u, "fmi2DoStep", u.fmu.doStep, t, dt)
+                        get(u, full)
+                if not np.all(np.isfinite(y)):
+                    return k
+            return None
+
+        function, loop_note = c_loop() if loop != "python" else (None, "asked for (loop='python')")
+        if function is None and loop == "c":
+            raise RaybotError(f"{ssp}: loop: the C step loop is not available: {loop_note}")
+        stepper = CSteps(function, sequence, y, jacobi, t0, h, t_end) if function is not None else None
+
+        def c_steps(k_begin: int, k_end: int, full_last: bool) -> int | None:
+            """The same steps in C (fmi/cosim_loop.py); a refused call raises the CosimError python_steps raises."""
+            stopped = stepper.run(k_begin, k_end, full_last)
+            if stopped is None:
+                return None
+            index, what, k, status = stopped
+            if what is None:
+                return k
+            name = sequence[index].name
+            raise CosimError(name, t0 + k * h, what, status_label(status), log.lines.get(name, []))
+
+        steps = python_steps if stepper is None else c_steps
+        stepwise = observe is not None or bool(driven)  # observe sees every step; inputs(t) are set before each
         show = sys.stderr.isatty() if progress is None else progress
         start, shown = clock.perf_counter(), 0.0
-        for k in range(n_steps):
-            t = t0 + k * h
-            dt = min(h, t_end - t)
-            recorded = (k + 1) % every == 0 or k + 1 == n_steps
-            full = recorded or observe is not None  # every output read: a row is recorded, or observed
-            if jacobi:
-                for u in sequence:
-                    put(u, t)
-                for u in sequence:
-                    call(u, "fmi2DoStep", u.fmu.doStep, t, dt)
-                for u in sequence:
-                    get(u, full)
-            else:
-                for u in sequence:
-                    put(u, t)
-                    call(u, "fmi2DoStep", u.fmu.doStep, t, dt)
-                    get(u, full)
-            if not np.all(np.isfinite(y)):
-                bad = next(u for u in units.values() if not np.all(np.isfinite(y[u.out_slice])))
-                raise CosimError(bad.name, t + dt, "fmi2GetReal", "non-finite outputs", log.lines.get(bad.name, []))
+        k, chunk = 0, 1
+        while k < n_steps:
+            end = k + 1 if stepwise else min(n_steps, (k // every + 1) * every, k + chunk)  # up to the next row
+            recorded = end % every == 0 or end == n_steps
+            if driven:
+                t = t0 + k * h
+                drive(t)
+            begun = clock.perf_counter()
+            bad = steps(k, end, recorded or observe is not None)  # every output read: a row is recorded, or observed
+            if bad is not None:
+                unit = next(u for u in units.values() if not np.all(np.isfinite(y[u.out_slice])))
+                raise CosimError(unit.name, end_of(bad), "fmi2GetReal", "non-finite outputs",
+                                 log.lines.get(unit.name, []))
+            _stop_if_signalled(caught)
+            now = end_of(end - 1)
             if recorded:
-                record(t + dt)
+                record(now)
             if observe is not None:
-                observe(out_names, t + dt, y)
-            elapsed = clock.perf_counter() - start
+                observe(out_names, now, y)
+            finished = clock.perf_counter()
+            chunk = max(1, min(MAX_CHUNK, int(CHUNK_SECONDS * (end - k) / max(finished - begun, 1e-9))))
+            k = end
+            elapsed = finished - start
             if show is not False and elapsed > 2.0 and elapsed - shown > 0.25:
                 shown = elapsed
-                done = (k + 1) / n_steps
-                sys.stderr.write(f"\r[{'#' * int(30 * done):<30}] {100 * done:5.1f}%  t = {t + dt:.4g} s")
+                done = k / n_steps
+                sys.stderr.write(f"\r[{'#' * int(30 * done):<30}] {100 * done:5.1f}%  t = {now:.4g} s")
         wall = clock.perf_counter() - start
         if show is not False and shown:
             sys.stderr.write("\n")
@@ -410,7 +481,8 @@ def simulate(ssp: Path, stop_time: float | None = None, step_size: float | None 
         for u in units.values():
             call(u, "fmi2Terminate", u.fmu.terminate)
     return Result(out_names, np.array(times), np.array(rows).reshape(len(rows), len(out_names)), wall,
-                  {"steps": n_steps, "step_size": h, "order": order, "jacobi": jacobi},
+                  {"steps": n_steps, "step_size": h, "order": order, "jacobi": jacobi,
+                   "loop": "Python" if stepper is None else "C", "loop_note": loop_note},
                   None if csv is None else Path(csv))
 
 

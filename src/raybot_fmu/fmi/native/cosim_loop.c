@@ -1,0 +1,96 @@
+/* cosim_loop.c: the communication steps of our co-simulation master (fmi/master.py) in C.
+ *
+ * rb_cosim_steps runs steps k_begin <= k < k_end of the master's fixed-step loop over FMI 2.0
+ * co-simulation components that the master has instantiated and initialized (fmpy loaded their libraries:
+ * each unit carries its fmi2Component and the addresses of its fmi2SetReal, fmi2DoStep and fmi2GetReal),
+ * with the arithmetic of the master's Python loop, so that both give the same bits:
+ *   t_k = t0 + k h, dt_k = min(h, t_end - t_k);
+ *   Gauss-Seidel: unit by unit in the given order: setReal(its inputs <- y[source]), doStep(t_k, dt_k),
+ *   getReal(its outputs -> y), so later units see this step's outputs;
+ *   Jacobi: setReal of every unit, then doStep of every unit, then getReal of every unit;
+ *   getReal reads every output on the last step when `full_last` (a row is recorded there), else only the
+ *   fed outputs (those some input reads); after each step every value of y must be finite.
+ * A status above fmi2Warning is a failure (as fmpy counts it): the loop stops there and fills *failure
+ * (the unit's index, the call, the step, the status); a non-finite value of y stops it with unit -1.
+ * Returns 0 when all steps ran, 1 on a failure. The FMUs' logger callbacks run inside the calls, as they
+ * would from Python. Compiled with compiled.C_FLAGS (no FMA contraction) against fmpy's FMI 2.0 headers.
+ */
+#include <math.h>
+#include <stddef.h>
+
+#include "fmi2FunctionTypes.h"
+
+typedef struct {
+    fmi2Component component;
+    fmi2SetRealTYPE *set_real;
+    fmi2DoStepTYPE *do_step;
+    fmi2GetRealTYPE *get_real;
+    long long n_in, n_out, n_fed, out_start;    /* counts; y[out_start ...] are the unit's outputs */
+    const fmi2ValueReference *in_vr, *out_vr, *fed_vr;
+    const long long *in_src, *fed;              /* the y index of each input's source, of each fed output */
+    double *in_values, *fed_values;             /* work space: n_in and n_fed values */
+} rb_unit;
+
+typedef struct {
+    long long unit, call, step, status;
+} rb_failure;
+
+enum { RB_SET_REAL, RB_DO_STEP, RB_GET_REAL, RB_NON_FINITE };
+
+static int rb_failed(rb_failure *failure, long long unit, long long call, long long step, long long status) {
+    failure->unit = unit;
+    failure->call = call;
+    failure->step = step;
+    failure->status = status;
+    return 1;
+}
+
+/* setReal of the unit's connected inputs from y (no call when it has none). */
+static fmi2Status rb_put(const rb_unit *u, const double *y) {
+    long long i;
+    if (u->n_in == 0) return fmi2OK;
+    for (i = 0; i < u->n_in; i++) u->in_values[i] = y[u->in_src[i]];
+    return u->set_real(u->component, u->in_vr, (size_t)u->n_in, u->in_values);
+}
+
+/* getReal of every output straight into y, or of the fed outputs only (no call when none is fed). */
+static fmi2Status rb_get(const rb_unit *u, double *y, int every_output) {
+    fmi2Status status;
+    long long i;
+    if (every_output) return u->get_real(u->component, u->out_vr, (size_t)u->n_out, y + u->out_start);
+    if (u->n_fed == 0) return fmi2OK;
+    status = u->get_real(u->component, u->fed_vr, (size_t)u->n_fed, u->fed_values);
+    if (status <= fmi2Warning)
+        for (i = 0; i < u->n_fed; i++) y[u->fed[i]] = u->fed_values[i];
+    return status;
+}
+
+int rb_cosim_steps(const rb_unit *units, long long n_units, int jacobi, double *y, long long n_y, double t0,
+                   double h, double t_end, long long k_begin, long long k_end, int full_last, rb_failure *failure) {
+    long long k, i;
+    fmi2Status s;
+    for (k = k_begin; k < k_end; k++) {
+        double t = t0 + (double)k * h;
+        double dt = t_end - t < h ? t_end - t : h;
+        int every_output = full_last && k + 1 == k_end;
+        if (jacobi) {
+            for (i = 0; i < n_units; i++)
+                if ((s = rb_put(&units[i], y)) > fmi2Warning) return rb_failed(failure, i, RB_SET_REAL, k, s);
+            for (i = 0; i < n_units; i++)
+                if ((s = units[i].do_step(units[i].component, t, dt, fmi2True)) > fmi2Warning)
+                    return rb_failed(failure, i, RB_DO_STEP, k, s);
+            for (i = 0; i < n_units; i++)
+                if ((s = rb_get(&units[i], y, every_output)) > fmi2Warning) return rb_failed(failure, i, RB_GET_REAL, k, s);
+        } else {
+            for (i = 0; i < n_units; i++) {
+                if ((s = rb_put(&units[i], y)) > fmi2Warning) return rb_failed(failure, i, RB_SET_REAL, k, s);
+                if ((s = units[i].do_step(units[i].component, t, dt, fmi2True)) > fmi2Warning)
+                    return rb_failed(failure, i, RB_DO_STEP, k, s);
+                if ((s = rb_get(&units[i], y, every_output)) > fmi2Warning) return rb_failed(failure, i, RB_GET_REAL, k, s);
+            }
+        }
+        for (i = 0; i < n_y; i++)
+            if (!isfinite(y[i])) return rb_failed(failure, -1, RB_NON_FINITE, k, 0);
+    }
+    return 0;
+}
