@@ -51,11 +51,17 @@ def run_fmpy(cfg: dict) -> dict:
     start = time.perf_counter()
     s = simulate_ssp(cfg["ssp"], stop_time=2.0, step_size=0.01)
     out["fmpy_ssp"] = {"t": s["time"].tolist(), "x": s["plant.x"].tolist(), "wall": time.perf_counter() - start}
-    try:
-        simulate(cfg["ssp"], 2.0, 0.01, parameters=cfg["fault_ssv"])
-        out["fault"] = None
-    except CosimError as e:
-        out["fault"] = {"message": str(e), "component": e.component, "time": e.time, "status": e.status}
+    rows = {}
+    for loop in ("c", "python"):  # the pythonfmu FMUs' Python steps called from the C loop and from Python
+        r = simulate(cfg["ssp"], 2.0, 0.01, order=["controller", "plant"], output_interval=0.05, loop=loop)
+        rows[loop] = {"t": r.time.tolist(), "values": r.values.tolist(), "loop": r.info["loop"]}
+        try:
+            simulate(cfg["ssp"], 2.0, 0.01, parameters=cfg["fault_ssv"], loop=loop)
+            out["fault" if loop == "c" else "fault_python"] = None
+        except CosimError as e:
+            out["fault" if loop == "c" else "fault_python"] = {"message": str(e), "component": e.component,
+                                                               "time": e.time, "status": e.status}
+    out["loops"] = rows
 
     for name, path in cfg["fmus"].items():
         res = simulate_fmu(path, stop_time=1.0)

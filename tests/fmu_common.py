@@ -37,11 +37,12 @@ def cli(*args, cache: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=600)
 
 
-def run_child(mode: str, cfg: dict, work: Path, libcosim: bool = False) -> dict:
-    """Run tests/fmu_isolated.py MODE in a child process (the only place FMU binaries are loaded)."""
+def run_child(mode: str, cfg: dict, work: Path, libcosim: bool = False, env: dict | None = None) -> dict:
+    """Run tests/fmu_isolated.py MODE in a child process (the only place FMU binaries are loaded); `env`: variables
+    set in its environment."""
     cfg_path = work / f"{mode}.json"
     cfg_path.write_text(json.dumps(cfg))
-    env = dict(os.environ)
+    env = dict(os.environ, **(env or {}))
     if libcosim:  # a C host loading pythonfmu FMUs needs libpython's symbols global (docs/fmi.md)
         env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
     done = subprocess.run([sys.executable, str(HERE / "fmu_isolated.py"), mode, str(cfg_path)], env=env,

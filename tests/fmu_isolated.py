@@ -2,7 +2,8 @@
 
 FMU binaries are never loaded in the pytest process (pythonfmu 0.7.0 can abort at process exit,
 see docs/fmi.md); this script loads them and ends with os._exit.
-Usage: python fmu_isolated.py MODE CONFIG.json, MODE one of contract, cosim, series, libcosim.
+Usage: python fmu_isolated.py MODE CONFIG.json, MODE one of contract, cosim, series, loops, no_compiler,
+libcosim.
 """
 
 from __future__ import annotations
@@ -117,6 +118,43 @@ def run_series(cfg: dict) -> dict:
                             jacobi=cfg.get("jacobi", False)), cfg["names"])
 
 
+def run_loops(cfg: dict) -> dict:
+    """Our master's runs cfg["runs"] (keyword arguments of simulate; "inputs": {name: [[t_from, value], ...]}
+    piecewise constant; "observe": true records every observed y) each with loop="c" and loop="python": per run
+    and loop its times, values, observed arrays and info["loop"], or its CosimError's text."""
+    from raybot_fmu.fmi.master import CosimError, simulate
+
+    def schedule(table: dict):
+        def inputs(t: float) -> dict[str, float]:
+            return {k: next(value for start, value in reversed(rows) if t >= start) for k, rows in table.items()}
+        return inputs
+
+    out = []
+    for run in cfg["runs"]:
+        both = {}
+        for loop in ("c", "python"):
+            options, seen = dict(run), []
+            if "inputs" in options:
+                options["inputs"] = schedule(options["inputs"])
+            if options.pop("observe", False):
+                options["observe"] = lambda names, t, y: seen.append([t, *y.tolist()])
+            try:
+                r = simulate(cfg["ssp"], progress=False, loop=loop, **options)
+                both[loop] = {"t": r.time.tolist(), "values": r.values.tolist(), "observed": seen,
+                              "loop": r.info["loop"]}
+            except CosimError as error:
+                both[loop] = {"error": str(error), "component": error.component, "call": error.call}
+        out.append(both)
+    return out
+
+
+def run_no_compiler(cfg: dict) -> dict:
+    """Our master's run of cfg["ssp"] in a process whose environment names no C compiler: Result.info."""
+    from raybot_fmu.fmi.master import simulate
+    r = simulate(cfg["ssp"], cfg["stop_time"], progress=False)
+    return {"loop": r.info["loop"], "note": r.info["loop_note"], "rows": len(r.time)}
+
+
 def run_libcosim(cfg: dict) -> dict:
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -146,8 +184,8 @@ def run_libcosim(cfg: dict) -> dict:
 
 if __name__ == "__main__":
     config = json.loads(Path(sys.argv[2]).read_text())
-    result = {"contract": run_contract, "cosim": run_cosim, "series": run_series,
-              "libcosim": run_libcosim}[sys.argv[1]](config)
+    result = {"contract": run_contract, "cosim": run_cosim, "series": run_series, "loops": run_loops,
+              "no_compiler": run_no_compiler, "libcosim": run_libcosim}[sys.argv[1]](config)
     sys.stdout.write(json.dumps(result))
     sys.stdout.flush()
     os._exit(0)

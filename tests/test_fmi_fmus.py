@@ -136,10 +136,18 @@ def test_parameter_bindings_applied_by_libcosim_and_our_master(toy):
 
 
 def test_exception_in_step_is_discard_naming_component_time_and_log(toy):
+    """From the C step loop (the FMU's Python step and its log line called from C); the Python loop says the same."""
     fault = toy["fmpy"]["fault"]
     assert fault is not None and fault["component"] == "controller" and fault["status"] == "discard"
     assert abs(fault["time"] - 0.5) < 1e-9
     assert "injected fault" in fault["message"] and "t = 0.5" in fault["message"]
+    assert toy["fmpy"]["fault_python"] == fault
+
+
+def test_c_loop_runs_pythonfmu_fmus_bitwise_as_the_python_loop(toy):
+    c, python = toy["fmpy"]["loops"]["c"], toy["fmpy"]["loops"]["python"]
+    assert (c["loop"], python["loop"]) == ("C", "Python") and len(c["t"]) == 41
+    assert c["t"] == python["t"] and c["values"] == python["values"] and c["values"][-1] != c["values"][0]
 
 
 def test_nan_input_gives_discard_naming_the_variable(toy):
