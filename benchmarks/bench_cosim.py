@@ -1,8 +1,8 @@
 """Real-time factor of the co-simulated vehicle with three FMI masters, beside the monolithic run; profile.
 
 Run:  .venv/bin/python benchmarks/bench_cosim.py [VEHICLE ...] [--stop-time T] [--step-size H] [--repeat N]
-                                                 [--builds native,pythonfmu] [--masters ours,fmpy,libcosim]
-                                                 [--profile]
+                                                 [--builds native,pythonfmu]
+                                                 [--masters ours,ours-python,fmpy,libcosim] [--profile]
 
 VEHICLE: shipped names or .toml paths (default: raybot_tail and raybot_full, when shipped, else the
 test vehicle tests/data/tail_test.toml). For each vehicle and build of its FMUs (--builds: "native", the
@@ -10,11 +10,15 @@ plain C FMUs, and "pythonfmu", the same compiled steps called from the host's Py
 communication step H (default 1 ms; every FMU makes one internal step per communication step when its
 internal step is >= H), with the masters of --masters:
   monolithic   system.simulate_system at dt = H (no FMI)
-  ours (GS)    raybot_fmu.fmi.master.simulate, Gauss-Seidel, step loop only
+  ours (GS)    raybot_fmu.fmi.master.simulate, Gauss-Seidel, step loop only, every step recorded: its step loop
+               in C where a C compiler is found (the cell says which loop ran)
+  ours-python  the same with loop="python" (the master's Python step loop)
   fmpy         fmpy.ssp.simulation.simulate_ssp (Jacobi; including instantiation and extraction)
   libcosim     libcosimpy CosimExecution.from_ssp_file, simulate_until (step loop only)
 RTF = simulated time / wall time (> 1: faster than real time), the best of --repeat runs (the
-machine is shared: the best run is the least disturbed one). Each FMI run is in a child process
+machine is shared: the best run is the least disturbed one; the masters take turns, one run each per round,
+so a load that comes and goes disturbs them alike). Under the table, per row: our master's time per step
+against libcosim's and the Python loop's. Each FMI run is in a child process
 (FMUs loaded there; the process ends with os._exit, see docs/fmi.md); libcosim's child has libpython
 preloaded for the pythonfmu build. --profile adds a cProfile breakdown of our master's run by component: the FMUs' Python
 code runs in the master's interpreter, so the profile sees the physics and the FMI layers together.
@@ -49,13 +53,13 @@ def _ssp(vehicle: str, build: str) -> str:
 
 def child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: bool) -> dict:
     ssp = _ssp(vehicle, build)
-    if mode == "ours":
+    if mode in ("ours", "ours-python"):
         from raybot_fmu.fmi.master import simulate
         profiler = cProfile.Profile() if profile else None
         if profiler:
             profiler.enable()
-        r = simulate(ssp, stop, h, progress=False)
-        out = {"wall": r.wall_time}
+        r = simulate(ssp, stop, h, progress=False, loop="python" if mode == "ours-python" else None)
+        out = {"wall": r.wall_time, "loop": r.info["loop"]}
         if profiler:
             profiler.disable()
             out["profile"] = _groups(pstats.Stats(profiler))
@@ -138,7 +142,8 @@ def main() -> None:
     stop, h = args.stop_time, args.step_size
     vehicles = args.vehicles or default_vehicles()
     builds, masters = args.builds.split(","), args.masters.split(",")
-    titles = {"ours": "ours (Gauss-Seidel)", "fmpy": "fmpy simulate_ssp", "libcosim": "libcosim"}
+    titles = {"ours": "ours (Gauss-Seidel)", "ours-python": "ours, Python loop", "fmpy": "fmpy simulate_ssp",
+              "libcosim": "libcosim"}
     for v in vehicles:
         for b in builds:
             _ssp(v, b)  # build (cached) before timing anything
@@ -148,17 +153,28 @@ def main() -> None:
     print("|---|---|---|" + "---|" * len(masters))
     profiles = {}
 
-    def cell(w: float) -> str:
-        return f"{stop / w:.3g} ({1e3 * w / round(stop / h):.3f} ms/step)"
+    def cell(w: float, loop: str | None = None) -> str:
+        return f"{stop / w:.3g} ({1e3 * w / round(stop / h):.3f} ms/step{f', {loop} loop' if loop else ''})"
 
+    ratios = []
     for v in vehicles:
         mono = cell(min(monolithic(v, stop, h) for _ in range(args.repeat)))
         for b in builds:
-            walls = [min(_run_child(m, v, b, stop, h, False)["wall"] for _ in range(args.repeat)) for m in masters]
+            runs = {m: [] for m in masters}
+            for _ in range(args.repeat):  # the masters take turns
+                for m in masters:
+                    runs[m].append(_run_child(m, v, b, stop, h, False))
+            walls = {m: min(r["wall"] for r in rs) for m, rs in runs.items()}
             if args.profile:
                 profiles[(v, b)] = _run_child("ours", v, b, stop, h, True)["profile"]
-            print(f"| {Path(v).stem} | {b} | {mono} | " + " | ".join(map(cell, walls)) + " |", flush=True)
+            print(f"| {Path(v).stem} | {b} | {mono} | " + " | ".join(
+                cell(walls[m], runs[m][0].get("loop")) for m in masters) + " |", flush=True)
+            if "ours" in walls:
+                ratios.append(f"{Path(v).stem}, {b}: ours ({runs['ours'][0]['loop']} loop) takes " + ", ".join(
+                    f"{walls['ours'] / walls[m]:.2f}x the time per step of {titles[m]}" for m in masters if m != "ours"))
     print(f"\nload average {os.getloadavg()[0]:.1f} at the end")
+    for line in ratios:
+        print(line)
     for (v, b), groups in profiles.items():
         total = sum(groups.values())
         print(f"\nwhere the time goes, ours (GS), {Path(v).stem}, {b} build (cProfile own time, {total:.2f} s "

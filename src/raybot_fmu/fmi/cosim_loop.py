@@ -2,10 +2,11 @@
 
 `c_loop()` is the compiled loop: compiled at first use with the C compiler the native build finds
 (`compiled.find_compiler`), cached by its content (`compiled.cached_library`), loaded once per process; or None
-and the reason (no C compiler) — the master then steps in Python. `CSteps(function, units, y, jacobi, t0, h,
-t_end)` binds the instantiated units (in stepping order) and the master's output array `y` once;
-`run(k_begin, k_end, full_last)` runs those steps and returns None, or where it stopped: (index of the unit in
-`units`, the FMI call, the step k, the status), the call None when an output is not finite.
+and the reason (no C compiler, or one that fails) — the master then steps in Python.
+`CSteps(function, units, y, jacobi, t0, h, t_end)` binds the instantiated units (in stepping order) and the
+master's output array `y` once; `run(k_begin, k_end, full_last)` runs those steps and returns None, or where it
+stopped: (index of the unit in `units`, the FMI call, the step k, the status), the call None when an output is
+not finite.
 
 The units' FMI functions are the symbols of the libraries fmpy has loaded (`FMU2Slave.dll`; fmpy prefixes only
 FMI 1.0 names, FMI 2.0 functions go by their standard names) called on fmpy's instances (`FMU2Slave.component`):
@@ -24,7 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..compiled import cached_library
+from ..compiled import CompilerError, cached_library
 from .native.builder import fmi_headers
 
 SOURCE = Path(__file__).parent / "native" / "cosim_loop.c"
@@ -45,7 +46,10 @@ class _Failure(ctypes.Structure):
 @functools.cache
 def c_loop() -> tuple[ctypes._CFuncPtr | None, str]:
     """(rb_cosim_steps of the compiled loop, ""), or (None, why there is none)."""
-    path = cached_library(SOURCE.read_text(), include=(fmi_headers(),))
+    try:
+        path = cached_library(SOURCE.read_text(), include=(fmi_headers(),))
+    except CompilerError as error:  # a compiler that is there but does not work
+        return None, f"the C loop did not compile ({str(error).splitlines()[0]})"
     if path is None:
         return None, "no C compiler found (set CC, or install gcc or clang)"
     function = ctypes.CDLL(str(path)).rb_cosim_steps

@@ -500,5 +500,5 @@ def main_simulate(ssp: Path, stop_time: float | None, step_size: float | None, o
     result = simulate(ssp, stop_time, step_size, order=order, jacobi=jacobi, parameters=parameters,
                       output_interval=output_interval, progress=progress, csv=Path(out), observe=observe)
     print(f"{result.info['steps']} steps of {result.info['step_size']:g} s in {result.wall_time:.3f} s wall: "
-          f"real-time factor {result.real_time_factor:.3g}; wrote {out}")
+          f"real-time factor {result.real_time_factor:.3g} ({result.info['loop']} step loop); wrote {out}")
     return result
