@@ -43,6 +43,11 @@ class _Failure(ctypes.Structure):
     _fields_ = [("unit", c_longlong), ("call", c_longlong), ("step", c_longlong), ("status", c_longlong)]
 
 
+class _Loop(ctypes.Structure):
+    _fields_ = [("units", c_void_p), ("n_units", c_longlong), ("jacobi", c_longlong), ("n_y", c_longlong),
+                ("y", c_void_p), ("t0", c_double), ("h", c_double), ("t_end", c_double), ("failure", _Failure)]
+
+
 @functools.cache
 def c_loop() -> tuple[ctypes._CFuncPtr | None, str]:
     """(rb_cosim_steps of the compiled loop, ""), or (None, why there is none)."""
@@ -53,8 +58,7 @@ def c_loop() -> tuple[ctypes._CFuncPtr | None, str]:
     if path is None:
         return None, "no C compiler found (set CC, or install gcc or clang)"
     function = ctypes.CDLL(str(path)).rb_cosim_steps
-    function.argtypes = [c_void_p, c_longlong, c_int, c_void_p, c_longlong, c_double, c_double, c_double, c_longlong,
-                         c_longlong, c_int, c_void_p]
+    function.argtypes = [c_void_p, c_longlong, c_longlong, c_int]
     function.restype = c_int
     return function, ""
 
@@ -74,11 +78,9 @@ class CSteps:
             slot.in_vr, slot.out_vr, slot.fed_vr = (self._array(v, np.uint32) for v in (u.in_vr, u.out_vr, u.fed_vr))
             slot.in_src, slot.fed = self._array(u.in_src, np.int64), self._array(u.fed, np.int64)
             slot.in_values, slot.fed_values = self._array(np.zeros(len(u.in_vr))), self._array(np.zeros(len(u.fed_vr)))
-        self._failure = _Failure()
         self._y = y
-        self._head = (ctypes.addressof(self._units), len(units), int(jacobi), y.ctypes.data, y.size, float(t0),
-                      float(h), float(t_end))
-        self._tail = ctypes.addressof(self._failure)
+        self._loop = _Loop(ctypes.addressof(self._units), len(units), int(jacobi), y.size, y.ctypes.data, t0, h, t_end)
+        self._address = ctypes.addressof(self._loop)
 
     def _array(self, values, dtype=np.float64) -> int:
         array = np.ascontiguousarray(values, dtype=dtype)
@@ -88,7 +90,7 @@ class CSteps:
     def run(self, k_begin: int, k_end: int, full_last: bool) -> tuple[int, str | None, int, int] | None:
         """Steps k_begin <= k < k_end (every output read on the last when full_last, else the fed ones); None, or
         (unit index, call, step, status) where the loop stopped."""
-        if self._function(*self._head, k_begin, k_end, int(full_last), self._tail) == 0:
+        if self._function(self._address, k_begin, k_end, full_last) == 0:
             return None
-        f = self._failure
+        f = self._loop.failure
         return f.unit, CALLS[f.call], f.step, f.status

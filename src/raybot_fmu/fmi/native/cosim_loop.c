@@ -10,7 +10,7 @@
  *   Jacobi: setReal of every unit, then doStep of every unit, then getReal of every unit;
  *   getReal reads every output on the last step when `full_last` (a row is recorded there), else only the
  *   fed outputs (those some input reads); after each step every value of y must be finite.
- * A status above fmi2Warning is a failure (as fmpy counts it): the loop stops there and fills *failure
+ * A status above fmi2Warning is a failure (as fmpy counts it): the loop stops there and fills loop->failure
  * (the unit's index, the call, the step, the status); a non-finite value of y stops it with unit -1.
  * Returns 0 when all steps ran, 1 on a failure. The FMUs' logger callbacks run inside the calls, as they
  * would from Python. Compiled with compiled.C_FLAGS (no FMA contraction) against fmpy's FMI 2.0 headers.
@@ -34,6 +34,15 @@ typedef struct {
 typedef struct {
     long long unit, call, step, status;
 } rb_failure;
+
+/* What stays the same from one call to the next: the units in stepping order, the times, y. */
+typedef struct {
+    const rb_unit *units;
+    long long n_units, jacobi, n_y;
+    double *y;
+    double t0, h, t_end;
+    rb_failure failure; /* filled when a call returns 1 */
+} rb_loop;
 
 enum { RB_SET_REAL, RB_DO_STEP, RB_GET_REAL, RB_NON_FINITE };
 
@@ -65,15 +74,18 @@ static fmi2Status rb_get(const rb_unit *u, double *y, int every_output) {
     return status;
 }
 
-int rb_cosim_steps(const rb_unit *units, long long n_units, int jacobi, double *y, long long n_y, double t0,
-                   double h, double t_end, long long k_begin, long long k_end, int full_last, rb_failure *failure) {
+int rb_cosim_steps(rb_loop *loop, long long k_begin, long long k_end, int full_last) {
+    const rb_unit *units = loop->units;
+    const long long n_units = loop->n_units;
+    double *y = loop->y;
+    rb_failure *failure = &loop->failure;
     long long k, i;
     fmi2Status s;
     for (k = k_begin; k < k_end; k++) {
-        double t = t0 + (double)k * h;
-        double dt = t_end - t < h ? t_end - t : h;
+        double t = loop->t0 + (double)k * loop->h;
+        double dt = loop->t_end - t < loop->h ? loop->t_end - t : loop->h;
         int every_output = full_last && k + 1 == k_end;
-        if (jacobi) {
+        if (loop->jacobi) {
             for (i = 0; i < n_units; i++)
                 if ((s = rb_put(&units[i], y)) > fmi2Warning) return rb_failed(failure, i, RB_SET_REAL, k, s);
             for (i = 0; i < n_units; i++)
@@ -89,7 +101,7 @@ int rb_cosim_steps(const rb_unit *units, long long n_units, int jacobi, double *
                 if ((s = rb_get(&units[i], y, every_output)) > fmi2Warning) return rb_failed(failure, i, RB_GET_REAL, k, s);
             }
         }
-        for (i = 0; i < n_y; i++)
+        for (i = 0; i < loop->n_y; i++)
             if (!isfinite(y[i])) return rb_failed(failure, -1, RB_NON_FINITE, k, 0);
     }
     return 0;
