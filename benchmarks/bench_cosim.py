@@ -1,7 +1,7 @@
 """Real-time factor of the co-simulated vehicle with three FMI masters, beside the monolithic run; profile.
 
 Run:  .venv/bin/python benchmarks/bench_cosim.py [VEHICLE ...] [--stop-time T] [--step-size H] [--repeat N]
-                                                 [--builds native,pythonfmu]
+                                                 [--output-interval S] [--builds native,pythonfmu]
                                                  [--masters ours,ours-python,fmpy,libcosim] [--profile]
 
 VEHICLE: shipped names or .toml paths (default: raybot_tail and raybot_full, when shipped, else the
@@ -10,8 +10,10 @@ plain C FMUs, and "pythonfmu", the same compiled steps called from the host's Py
 communication step H (default 1 ms; every FMU makes one internal step per communication step when its
 internal step is >= H), with the masters of --masters:
   monolithic   system.simulate_system at dt = H (no FMI)
-  ours (GS)    raybot_fmu.fmi.master.simulate, Gauss-Seidel, step loop only, every step recorded: its step loop
-               in C where a C compiler is found (the cell says which loop ran)
+  ours (GS)    raybot_fmu.fmi.master.simulate, Gauss-Seidel, step loop only, a row of every output recorded at
+               every step (--output-interval S: every S seconds, as `swim` does at 0.01; between rows only the
+               outputs that inputs read are read); its step loop in C where a C compiler is found (the cell
+               says which loop ran)
   ours-python  the same with loop="python" (the master's Python step loop)
   fmpy         fmpy.ssp.simulation.simulate_ssp (Jacobi; including instantiation and extraction)
   libcosim     libcosimpy CosimExecution.from_ssp_file, simulate_until (step loop only)
@@ -51,14 +53,15 @@ def _ssp(vehicle: str, build: str) -> str:
     return str(ensure_system(path, components_for(spec), build=build))
 
 
-def child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: bool) -> dict:
+def child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: bool, every: float | None) -> dict:
     ssp = _ssp(vehicle, build)
     if mode in ("ours", "ours-python"):
         from raybot_fmu.fmi.master import simulate
         profiler = cProfile.Profile() if profile else None
         if profiler:
             profiler.enable()
-        r = simulate(ssp, stop, h, progress=False, loop="python" if mode == "ours-python" else None)
+        loop = "python" if mode == "ours-python" else None
+        r = simulate(ssp, stop, h, progress=False, output_interval=every, loop=loop)
         out = {"wall": r.wall_time, "loop": r.info["loop"]}
         if profiler:
             profiler.disable()
@@ -96,12 +99,13 @@ def _groups(stats: pstats.Stats) -> dict[str, float]:
     return own
 
 
-def _run_child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: bool) -> dict:
+def _run_child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: bool, every: float | None) -> dict:
     env = dict(os.environ)
     if mode == "libcosim" and build == "pythonfmu":
         env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
     done = subprocess.run([sys.executable, __file__, "--child", mode, vehicle, "--builds", build, "--stop-time",
-                           str(stop), "--step-size", str(h)] + (["--profile"] if profile else []),
+                           str(stop), "--step-size", str(h)] + (["--profile"] if profile else [])
+                          + (["--output-interval", repr(every)] if every else []),
                           env=env, capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"{mode} run of {vehicle} ({build} build) failed:\n{done.stderr[-2000:]}")
@@ -127,6 +131,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("vehicles", nargs="*")
     parser.add_argument("--stop-time", type=float, default=1.0)
+    parser.add_argument("--output-interval", type=float, default=None)
     parser.add_argument("--step-size", type=float, default=1e-3)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--builds", default="native,pythonfmu")
@@ -135,7 +140,8 @@ def main() -> None:
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        result = child(args.child, args.vehicles[0], args.builds, args.stop_time, args.step_size, args.profile)
+        result = child(args.child, args.vehicles[0], args.builds, args.stop_time, args.step_size, args.profile,
+                       args.output_interval)
         sys.stdout.write(json.dumps(result) + "\n")
         sys.stdout.flush()
         os._exit(0)
@@ -147,7 +153,8 @@ def main() -> None:
     for v in vehicles:
         for b in builds:
             _ssp(v, b)  # build (cached) before timing anything
-    print(f"real-time factor (simulated / wall time), T = {stop:g} s, H = {h:g} s, "
+    rows = f"a row every {args.output_interval:g} s" if args.output_interval else "a row every step"
+    print(f"real-time factor (simulated / wall time), T = {stop:g} s, H = {h:g} s, our master: {rows}; "
           f"load average {os.getloadavg()[0]:.1f} at the start\n")
     print("| vehicle | build | monolithic | " + " | ".join(titles[m] for m in masters) + " |")
     print("|---|---|---|" + "---|" * len(masters))
@@ -163,15 +170,16 @@ def main() -> None:
             runs = {m: [] for m in masters}
             for _ in range(args.repeat):  # the masters take turns
                 for m in masters:
-                    runs[m].append(_run_child(m, v, b, stop, h, False))
+                    runs[m].append(_run_child(m, v, b, stop, h, False, args.output_interval))
             walls = {m: min(r["wall"] for r in rs) for m, rs in runs.items()}
             if args.profile:
-                profiles[(v, b)] = _run_child("ours", v, b, stop, h, True)["profile"]
+                profiles[(v, b)] = _run_child("ours", v, b, stop, h, True, args.output_interval)["profile"]
             print(f"| {Path(v).stem} | {b} | {mono} | " + " | ".join(
                 cell(walls[m], runs[m][0].get("loop")) for m in masters) + " |", flush=True)
             if "ours" in walls:
                 ratios.append(f"{Path(v).stem}, {b}: ours ({runs['ours'][0]['loop']} loop) takes " + ", ".join(
-                    f"{walls['ours'] / walls[m]:.2f}x the time per step of {titles[m]}" for m in masters if m != "ours"))
+                    f"{walls['ours'] / walls[m]:.2f}x the time per step of {titles[m]}"
+                    for m in masters if m != "ours"))
     print(f"\nload average {os.getloadavg()[0]:.1f} at the end")
     for line in ratios:
         print(line)

@@ -74,7 +74,8 @@ class CSteps:
             slot.component = u.fmu.component
             slot.set_real, slot.do_step, slot.get_real = (ctypes.cast(getattr(u.fmu.dll, name), c_void_p).value
                                                           for name in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"))
-            slot.n_in, slot.n_out, slot.n_fed, slot.out_start = len(u.in_vr), len(u.out_vr), len(u.fed_vr), u.out_slice.start
+            slot.n_in, slot.n_out, slot.n_fed = len(u.in_vr), len(u.out_vr), len(u.fed_vr)
+            slot.out_start = u.out_slice.start
             slot.in_vr, slot.out_vr, slot.fed_vr = (self._array(v, np.uint32) for v in (u.in_vr, u.out_vr, u.fed_vr))
             slot.in_src, slot.fed = self._array(u.in_src, np.int64), self._array(u.fed, np.int64)
             slot.in_values, slot.fed_values = self._array(np.zeros(len(u.in_vr))), self._array(np.zeros(len(u.fed_vr)))

@@ -74,35 +74,31 @@ static fmi2Status rb_get(const rb_unit *u, double *y, int every_output) {
     return status;
 }
 
+/* The call `call` (RB_SET_REAL, RB_DO_STEP or RB_GET_REAL) of one unit in step (t, dt). */
+static fmi2Status rb_call(const rb_unit *u, long long call, double *y, double t, double dt, int every_output) {
+    switch (call) {
+        case RB_SET_REAL: return rb_put(u, y);
+        case RB_DO_STEP: return u->do_step(u->component, t, dt, fmi2True);
+        default: return rb_get(u, y, every_output);
+    }
+}
+
 int rb_cosim_steps(rb_loop *loop, long long k_begin, long long k_end, int full_last) {
-    const rb_unit *units = loop->units;
-    const long long n_units = loop->n_units;
-    double *y = loop->y;
-    rb_failure *failure = &loop->failure;
-    long long k, i;
+    const long long n = loop->n_units;
+    long long k, j, i;
     fmi2Status s;
     for (k = k_begin; k < k_end; k++) {
         double t = loop->t0 + (double)k * loop->h;
         double dt = loop->t_end - t < loop->h ? loop->t_end - t : loop->h;
         int every_output = full_last && k + 1 == k_end;
-        if (loop->jacobi) {
-            for (i = 0; i < n_units; i++)
-                if ((s = rb_put(&units[i], y)) > fmi2Warning) return rb_failed(failure, i, RB_SET_REAL, k, s);
-            for (i = 0; i < n_units; i++)
-                if ((s = units[i].do_step(units[i].component, t, dt, fmi2True)) > fmi2Warning)
-                    return rb_failed(failure, i, RB_DO_STEP, k, s);
-            for (i = 0; i < n_units; i++)
-                if ((s = rb_get(&units[i], y, every_output)) > fmi2Warning) return rb_failed(failure, i, RB_GET_REAL, k, s);
-        } else {
-            for (i = 0; i < n_units; i++) {
-                if ((s = rb_put(&units[i], y)) > fmi2Warning) return rb_failed(failure, i, RB_SET_REAL, k, s);
-                if ((s = units[i].do_step(units[i].component, t, dt, fmi2True)) > fmi2Warning)
-                    return rb_failed(failure, i, RB_DO_STEP, k, s);
-                if ((s = rb_get(&units[i], y, every_output)) > fmi2Warning) return rb_failed(failure, i, RB_GET_REAL, k, s);
-            }
+        for (j = 0; j < 3 * n; j++) { /* Jacobi: each call for all units in turn; Gauss-Seidel: each unit's 3 calls */
+            long long call = loop->jacobi ? j / n : j % 3;
+            i = loop->jacobi ? j % n : j / 3;
+            if ((s = rb_call(&loop->units[i], call, loop->y, t, dt, every_output)) > fmi2Warning)
+                return rb_failed(&loop->failure, i, call, k, s);
         }
         for (i = 0; i < loop->n_y; i++)
-            if (!isfinite(y[i])) return rb_failed(failure, -1, RB_NON_FINITE, k, 0);
+            if (!isfinite(loop->y[i])) return rb_failed(&loop->failure, -1, RB_NON_FINITE, k, 0);
     }
     return 0;
 }
