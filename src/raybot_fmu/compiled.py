@@ -254,6 +254,57 @@ def repeat_until(name: str, body: casadi.Function, times: int, flag: int) -> cas
     return casadi.Function(name, [s, *k], [level(s[flag], s, *k)])
 
 
+def everywhere(condition, fn, *args):
+    """fn(*args), whatever the condition: the `guard` of a numpy evaluation (its caller selects with `where`)."""
+    return fn(*args)
+
+
+class Guards:
+    """The `guard` of a traced step whose costly pieces run only where they are needed:
+    guard(condition, fn, *args) stands for fn(*args) where the traced scalar `condition` is true and for zeros of
+    the same shapes where it is false (the caller discards them with `where`, as it discards fn's values when
+    both sides are evaluated: `everywhere`). fn, written with numpy, is traced alone into a Function; the call
+    returns object arrays of fresh SX symbols for its outputs, and `function` composes the traced step with the
+    recorded calls, each a CasADi conditional (it evaluates only the branch taken). The conditions and the
+    arguments must depend on the step's inputs only (not on another guarded call's outputs)."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.calls = []  # (condition, arguments column, conditional Function, outputs column of symbols)
+
+    def __call__(self, condition, fn, *args):
+        sizes = [int(np.size(a)) for a in args]
+        shapes = []
+
+        def flat(a):  # fn of the arguments as one column, its outputs as one column
+            parts = np.split(a, np.cumsum(sizes)[:-1])
+            outs = [np.asarray(o, dtype=object) for o in fn(*(x.reshape(np.shape(b)) for x, b in zip(parts, args)))]
+            shapes[:] = [o.shape for o in outs]
+            return [casadi.vertcat(*(column(o) for o in outs))]
+        k = len(self.calls)
+        taken = sx_function(f"{self.name}_guarded{k}", flat, [sum(sizes)])
+        a = casadi.SX.sym("a", sum(sizes))
+        skipped = casadi.Function(f"{self.name}_skipped{k}", [a], [casadi.SX.zeros(taken.numel_out(0))])
+        out_sx, out = symbols(f"{self.name}_out{k}", (taken.numel_out(0),))
+        self.calls.append((condition, column(np.concatenate([np.ravel(np.asarray(b, dtype=object)) for b in args])),
+                           casadi.Function.conditional(f"{self.name}_guard{k}", [skipped], taken), out_sx))
+        pieces = np.split(out, np.cumsum([int(np.prod(s)) for s in shapes])[:-1])
+        return [x.reshape(s) for x, s in zip(pieces, shapes)]
+
+    def function(self, name: str, inputs, outputs, name_in, name_out, options) -> casadi.Function:
+        """The Function `name` of the SX columns `inputs` -> `outputs` (traced with this guard) that evaluates
+        each recorded call only where its condition holds (an SX Function when nothing was recorded)."""
+        if not self.calls:
+            return casadi.Function(name, inputs, outputs, name_in, name_out, options)
+        arguments = casadi.Function(f"{name}_guards", inputs, [column([c for c, *_ in self.calls]),
+                                                               *(a for _, a, _, _ in self.calls)], options)
+        rest = casadi.Function(f"{name}_guarded", [*inputs, *(o for *_, o in self.calls)], outputs, options)
+        mx = [casadi.MX.sym(n, x.numel()) for n, x in zip(name_in, inputs)]
+        got = arguments.call(mx)
+        done = [call(got[0][k], got[k + 1]) for k, (_, _, call, _) in enumerate(self.calls)]
+        return casadi.Function(name, mx, rest.call([*mx, *done]), name_in, name_out)
+
+
 # --- a component's whole step ------------------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
@@ -316,11 +367,12 @@ def refusal(p: casadi.SX, ok) -> casadi.SX:
     return casadi.vertcat(code, value)
 
 
-def whole_step(name: str, parameters, n_x: int, n_u: int, configure, step) -> StepFunctions:
+def whole_step(name: str, parameters, n_x: int, n_u: int, configure, step, guarded: bool = False) -> StepFunctions:
     """The StepFunctions of a component whose constants c are its parameters p (c = p), traced from
     configure(p) -> (x0, y0, h_max, ok) and step(x, u, p, h) -> (x+, y), written with numpy on object arrays
     (ok: one condition per parameter, all of them together making p usable). `parameters` are the
-    component's Parameter table, in port order; step's status is always (0, 0) (no iteration)."""
+    component's Parameter table, in port order; step's status is always (0, 0) (no iteration). `guarded`:
+    step is called as step(x, u, p, h, guard) with a `Guards` (its guarded pieces run only where needed)."""
     n_p = len(parameters)
     p_sx, p = symbols("p", (n_p,))
     x0, y0, h_max, ok = configure(p)
@@ -328,14 +380,14 @@ def whole_step(name: str, parameters, n_x: int, n_u: int, configure, step) -> St
     u_sx, u = symbols("u", (n_u,))
     c_sx, c = symbols("c", (n_p,))
     h_sx, h = symbols("h", (1,))
-    x_next, y = step(x, u, c, h[0])
+    guard = Guards(name)
+    x_next, y = step(x, u, c, h[0], guard) if guarded else step(x, u, c, h[0])
     options = {"cse": True}
     configure_fn = casadi.Function(
         f"{name}_configure", [p_sx], [column(x0), column(y0), p_sx, column([h_max]), refusal(p_sx, list(ok))],
         ["p"], ["x0", "y0", "c", "h_max", "status"], options)
-    step_fn = casadi.Function(f"{name}_step", [x_sx, u_sx, c_sx, h_sx],
-                              [column(x_next), column(y), casadi.SX.zeros(2, 1)],
-                              ["x", "u", "c", "h"], ["x_next", "y", "status"], options)
+    step_fn = guard.function(f"{name}_step", [x_sx, u_sx, c_sx, h_sx], [column(x_next), column(y), casadi.SX.zeros(2, 1)],
+                             ["x", "u", "c", "h"], ["x_next", "y", "status"], options)
     return StepFunctions(configure_fn, step_fn, tuple(q.rule for q in parameters))
 
 

@@ -11,9 +11,11 @@ A body without a shape counts as always fully submerged.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
+from ..compiled import everywhere
 from ..spatial import as_array, less, where
 from .geometry import cross, shape_tets
 
@@ -136,8 +138,36 @@ def tets_cut(vertices, volume, centroid, depth):
     return vol, moment
 
 
-def submerged(geom: SurfaceGeometry, height, n_b, n_bodies):
-    """Submerged fraction f (N,) and centroid shift c_sub - c_shape (N, 3) of every body's shape."""
+def mesh_cut(geom: SurfaceGeometry, height, up):
+    """Submerged fraction V_wet / V (K,) and centroid shift c_wet - c_shape (K, 3) (body frame; 0 where nothing
+    is wet) of the mesh bodies at heights `height` (K,) with up directions `up` (K, 3): their tetrahedra cut."""
+    owner = geom.tet_owner
+    depth = height[owner, None] + np.einsum("tvj,tj->tv", geom.tet_vertices, up[owner])
+    vol, moment = tets_cut(geom.tet_vertices, geom.tet_volume, geom.tet_centroid, depth)
+    wet = geom.tet_assign @ vol
+    some = less(0.0, wet)
+    centroid = (geom.tet_assign @ moment) / where(some, wet, 1.0)[:, None]
+    return wet / geom.mesh_volume, where(some[:, None], centroid - geom.mesh_center, 0.0)
+
+
+def mesh_body(geom: SurfaceGeometry, k: int) -> SurfaceGeometry:
+    """The geometry of the k-th mesh body alone (its tetrahedra; no ellipsoids)."""
+    own = geom.tet_owner == k
+    return SurfaceGeometry(
+        ellipsoid_bodies=geom.ellipsoid_bodies[:0], ellipsoid_center=geom.ellipsoid_center[:0],
+        ellipsoid_semi_axes=geom.ellipsoid_semi_axes[:0], mesh_bodies=geom.mesh_bodies[k:k + 1],
+        mesh_center=geom.mesh_center[k:k + 1], mesh_volume=geom.mesh_volume[k:k + 1],
+        mesh_half_extents=geom.mesh_half_extents[k:k + 1], tet_owner=np.zeros(int(own.sum()), dtype=int),
+        tet_vertices=geom.tet_vertices[own], tet_volume=geom.tet_volume[own], tet_centroid=geom.tet_centroid[own],
+        tet_assign=np.ones((1, int(own.sum()))))
+
+
+def submerged(geom: SurfaceGeometry, height, n_b, n_bodies, guard=everywhere):
+    """Submerged fraction f (N,) and centroid shift c_sub - c_shape (N, 3) of every body's shape.
+
+    A mesh body whose bounding box lies wholly below (above) the surface is wet (dry) without its cut; the cut
+    (`mesh_cut`, body by body) counts only where the box crosses the surface, and it is computed through
+    `guard` (compiled.everywhere, or a traced step's compiled.Guards: then only where the box crosses)."""
     height, n_b = as_array(height), as_array(n_b)
     fraction = np.ones(n_bodies, dtype=n_b.dtype)
     shift = np.zeros((n_bodies, 3), dtype=n_b.dtype)
@@ -150,16 +180,12 @@ def submerged(geom: SurfaceGeometry, height, n_b, n_bodies):
         centre = height[i] + (up * geom.mesh_center).sum(axis=-1)
         reach = (np.abs(up) * geom.mesh_half_extents).sum(axis=-1)  # bounding-box half height
         wet_part = less(centre - reach, 0.0)
-        cut = less(0.0, centre + reach)  # with wet_part: maybe piercing, the mesh's cut decides
-        owner = geom.tet_owner
-        depth = height[i][owner, None] + np.einsum("tvj,tj->tv", geom.tet_vertices, up[owner])
-        vol, moment = tets_cut(geom.tet_vertices, geom.tet_volume, geom.tet_centroid, depth)
-        wet = geom.tet_assign @ vol
-        some = less(0.0, wet)
-        centroid = (geom.tet_assign @ moment) / where(some, wet, 1.0)[:, None]
-        fraction[i] = where(wet_part, where(cut, wet / geom.mesh_volume, 1.0), 0.0)
-        piercing = where(wet_part, where(cut, some, False), False)
-        shift[i] = where(piercing[:, None], centroid - geom.mesh_center, 0.0)
+        crosses = where(wet_part, less(0.0, centre + reach), False)  # maybe piercing: the mesh's cut decides
+        cuts = [guard(crosses[k], partial(mesh_cut, mesh_body(geom, k)), height[i][k:k + 1], up[k:k + 1])
+                for k in range(len(i))]
+        cut_fraction, cut_shift = (np.concatenate(c) for c in zip(*cuts))
+        fraction[i] = where(wet_part, where(crosses, cut_fraction, 1.0), 0.0)
+        shift[i] = where(crosses[:, None], cut_shift, 0.0)
     return fraction, shift
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import InputValueError, refuse_non_finite
-from ..compiled import Kernel, KeepsCompiled, Recipe, flat_kernel, loaded, whole_step
+from ..compiled import Kernel, KeepsCompiled, Recipe, everywhere, flat_kernel, loaded, whole_step
 from ..spatial import array_of, as_array, quat_normalize, sign
 from .added_mass import added_mass_coriolis
 from .buoyancy import SurfaceGeometry, buoyancy_force, compile_surface_geometry, submerged
@@ -201,12 +201,13 @@ def load_parts(model: HydroModel) -> tuple[tuple[int, str], ...]:
                  if (kind != "lift" or i in model.lift_bodies) and (kind != "reactive" or i in model.reactive_bodies))
 
 
-def loads(model: HydroModel, t, r, q, v, w, lag, dt):
+def loads(model: HydroModel, t, r, q, v, w, lag, dt, guard=everywhere):
     """All fluid loads (N, 6) [force; moment about the origin], body frame, the lag states (N, 2) after dt, and the
     force's parts {LOAD_PARTS name: (N, 3)}, body frame, summing to the force.
 
     t, dt (1,); r (N, 3), q (N, 4) (zero -> identity), v, w (N, 3), lag (N, 2): checked inputs. Written once
-    for numpy and traced symbols (also the model's coefficients): evaluated compiled (step_functions).
+    for numpy and traced symbols (also the model's coefficients): evaluated compiled (step_functions), the
+    surface cut through `guard` (buoyancy.submerged).
     """
     q = quat_normalize(q)
     n_b = _up(q)  # the inertial up direction in body axes
@@ -215,7 +216,7 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt):
         v_c, a_b = np.moveaxis(_to_body(q, np.stack([u_c, a_c])), 1, 0)
     rho = array_of([model.density])  # (1,): a traced scalar broadcasts over arrays only inside one
 
-    fraction, shift = submerged(model.surface, r[:, 2], n_b, len(model.names))
+    fraction, shift = submerged(model.surface, r[:, 2], n_b, len(model.names), guard)
     r_B = model.center_of_buoyancy + shift
     force = buoyancy_force(model.buoyancy_volume * fraction, n_b, rho, array_of([model.gravity]))
 
@@ -276,10 +277,12 @@ def loads(model: HydroModel, t, r, q, v, w, lag, dt):
     return total, lag, parts
 
 
-def step_functions(spec, time_step: float, start=None):
+def step_functions(spec, time_step: float, start=None, guarded: bool = True):
     """The hydro loads' StepFunctions: x = (t, the Jones lag states (N, 2)), u = every body's r, q, v, w (N, 13),
     y = every body's wrench (N, 6), then the force parts of `load_parts` (3 each), p = `parameters(spec)`; h_max = the vehicle's time step with unsteady
-    lift (the lag states), else inf (memoryless loads); y0 = the loads at `start` (default zeros), t = 0."""
+    lift (the lag states), else inf (memoryless loads); y0 = the loads at `start` (default zeros), t = 0.
+    `guarded`: a mesh body's surface cut is evaluated only when its bounding box crosses the surface
+    (compiled.Guards); False: in every step, selected with `where` (the same numbers, one SX graph)."""
     model = compile_hydro(spec)
     spec = model.spec  # its [body.hydro] sections completed
     table = parameters(spec)
@@ -287,11 +290,12 @@ def step_functions(spec, time_step: float, start=None):
     start = np.zeros(n * 13) if start is None else np.asarray(start, dtype=float).ravel()
     shown = load_parts(model)
 
-    def evaluate(p, x, u, h):
+    def evaluate(p, x, u, h, guard=everywhere):
         traced = compile_hydro(with_parameters(spec, dict(zip((q.name for q in table), p))))
         u = np.reshape(u, (n, 13))
         t, dt = array_of([x[0]]), array_of([h])
-        total, lag, parts = loads(traced, t, u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], np.reshape(x[1:], (n, 2)), dt)
+        total, lag, parts = loads(traced, t, u[:, :3], u[:, 3:7], u[:, 7:10], u[:, 10:], np.reshape(x[1:], (n, 2)), dt,
+                                  guard)
         return [x[0] + h, *np.ravel(lag)], [*np.ravel(total), *(f for i, kind in shown for f in parts[kind][i])]
 
     def configure(p):
@@ -300,7 +304,8 @@ def step_functions(spec, time_step: float, start=None):
         h_max = time_step if model.any_unsteady else math.inf
         return x0, y0, h_max, parameter_rules(spec, p)
 
-    return whole_step("hydrodynamic_loads", table, 1 + 2 * n, 13 * n, configure, lambda x, u, p, h: evaluate(p, x, u, h))
+    return whole_step("hydrodynamic_loads", table, 1 + 2 * n, 13 * n, configure,
+                      lambda x, u, p, h, guard=everywhere: evaluate(p, x, u, h, guard), guarded)
 
 
 def _compiled_step(model: HydroModel) -> Kernel:
