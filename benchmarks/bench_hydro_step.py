@@ -28,6 +28,7 @@ from raybot_fmu.compiled import compiled_library, flat_kernel, loaded
 from raybot_fmu.components import HYDRO, vehicle_file
 from raybot_fmu.hydro import compile_hydro
 from raybot_fmu.hydro.parameters import parameter_values
+from raybot_fmu.spatial import quat_to_R
 from raybot_fmu.system import compile_system, default_references, initial_system_state, system_step
 
 DT = 1e-3
@@ -45,14 +46,13 @@ def record(vehicle: str, steps: int) -> np.ndarray:
 
 
 def crossing(spec, states: np.ndarray) -> np.ndarray:
-    """(steps, N) bool: the mesh bodies whose bounding box crosses z = 0 (both wet and dry corners)."""
+    """(steps, N) bool: the mesh bodies with vertices on both sides of z = 0 (a box: its bounding box crosses)."""
     hydro = compile_hydro(spec)
     geom = hydro.surface
     out = np.zeros(states.shape[:2], dtype=bool)
     for k, i in enumerate(geom.mesh_bodies):
         corners = geom.tet_vertices[geom.tet_owner == k].reshape(-1, 3)
-        w, x, y, z = np.moveaxis(states[:, i, 3:7] / np.linalg.norm(states[:, i, 3:7], axis=1)[:, None], 1, 0)
-        up = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+        up = quat_to_R(states[:, i, 3:7] / np.linalg.norm(states[:, i, 3:7], axis=1)[:, None])[:, 2]
         height = states[:, i, 2, None] + up @ corners.T
         out[:, i] = (height.min(axis=1) < 0) & (height.max(axis=1) > 0)
     return out
