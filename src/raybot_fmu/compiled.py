@@ -254,42 +254,35 @@ def repeat_until(name: str, body: casadi.Function, times: int, flag: int) -> cas
     return casadi.Function(name, [s, *k], [level(s[flag], s, *k)])
 
 
-def everywhere(condition, fn, *args):
-    """fn(*args), whatever the condition: the `guard` of a numpy evaluation (its caller selects with `where`)."""
-    return fn(*args)
+def everywhere(condition, fn, owner, *args):
+    """fn(owner, *args), whatever the condition: the `guard` of a numpy evaluation (its caller selects with
+    `where`)."""
+    return fn(owner, *args)
 
 
 class Guards:
-    """The `guard` of a traced step whose costly pieces run only where they are needed:
-    guard(condition, fn, *args) stands for fn(*args) where the traced scalar `condition` is true and for zeros of
-    the same shapes where it is false (the caller discards them with `where`, as it discards fn's values when
-    both sides are evaluated: `everywhere`). fn, written with numpy, is traced alone into a Function; the call
-    returns object arrays of fresh SX symbols for its outputs, and `function` composes the traced step with the
-    recorded calls, each a CasADi conditional (it evaluates only the branch taken). The conditions and the
-    arguments must depend on the step's inputs only (not on another guarded call's outputs)."""
+    """The `guard` of a traced Function whose costly pieces run only where they are needed:
+    guard(condition, fn, owner, *args) stands for fn(owner, *args) where the traced scalar `condition` is true and
+    for zeros of the same shapes where it is false (the caller discards them with `where`, as it discards fn's
+    values when both sides are evaluated: `everywhere`). fn, written with numpy, is traced alone (`traced`: owners
+    of equal content share one Function, so the C has it once); the call returns object arrays of fresh SX
+    symbols for its outputs, and `function` composes the traced Function with the recorded calls, each a CasADi
+    conditional (it evaluates only the branch taken). The conditions and the arguments must depend on the
+    Function's inputs only (not on another guarded call's outputs)."""
 
     def __init__(self, name: str):
         self.name = name
-        self.calls = []  # (condition, arguments column, conditional Function, outputs column of symbols)
+        self.calls = []  # (condition, argument columns, conditional Function, output symbol columns)
 
-    def __call__(self, condition, fn, *args):
-        sizes = [int(np.size(a)) for a in args]
-        shapes = []
-
-        def flat(a):  # fn of the arguments as one column, its outputs as one column
-            parts = np.split(a, np.cumsum(sizes)[:-1])
-            outs = [np.asarray(o, dtype=object) for o in fn(*(x.reshape(np.shape(b)) for x, b in zip(parts, args)))]
-            shapes[:] = [o.shape for o in outs]
-            return [casadi.vertcat(*(column(o) for o in outs))]
-        k = len(self.calls)
-        taken = sx_function(f"{self.name}_guarded{k}", flat, [sum(sizes)])
-        a = casadi.SX.sym("a", sum(sizes))
-        skipped = casadi.Function(f"{self.name}_skipped{k}", [a], [casadi.SX.zeros(taken.numel_out(0))])
-        out_sx, out = symbols(f"{self.name}_out{k}", (taken.numel_out(0),))
-        self.calls.append((condition, column(np.concatenate([np.ravel(np.asarray(b, dtype=object)) for b in args])),
-                           casadi.Function.conditional(f"{self.name}_guard{k}", [skipped], taken), out_sx))
-        pieces = np.split(out, np.cumsum([int(np.prod(s)) for s in shapes])[:-1])
-        return [x.reshape(s) for x, s in zip(pieces, shapes)]
+    def __call__(self, condition, fn, owner, *args):
+        taken, shapes = traced(owner, fn, [np.shape(a) for a in args], f"{fn.__name__}_{content_key(owner)[:12]}")
+        inputs = [casadi.SX.sym(f"a{i}", taken.numel_in(i)) for i in range(taken.n_in())]
+        skipped = casadi.Function(f"{taken.name()}_skipped", inputs,
+                                  [casadi.SX.zeros(taken.numel_out(i)) for i in range(taken.n_out())])
+        outputs = [symbols(f"{self.name}_{len(self.calls)}_{i}", s) for i, s in enumerate(shapes)]
+        self.calls.append((condition, [column(a) for a in args],
+                           casadi.Function.conditional(f"{taken.name()}_guard", [skipped], taken), [x for x, _ in outputs]))
+        return [a for _, a in outputs]
 
     def function(self, name: str, inputs, outputs, name_in, name_out, options) -> casadi.Function:
         """The Function `name` of the SX columns `inputs` -> `outputs` (traced with this guard) that evaluates
@@ -297,11 +290,15 @@ class Guards:
         if not self.calls:
             return casadi.Function(name, inputs, outputs, name_in, name_out, options)
         arguments = casadi.Function(f"{name}_guards", inputs, [column([c for c, *_ in self.calls]),
-                                                               *(a for _, a, _, _ in self.calls)], options)
-        rest = casadi.Function(f"{name}_guarded", [*inputs, *(o for *_, o in self.calls)], outputs, options)
+                                                               *(a for _, args, _, _ in self.calls for a in args)], options)
+        rest = casadi.Function(f"{name}_guarded", [*inputs, *(o for *_, outs in self.calls for o in outs)], outputs,
+                               options)
         mx = [casadi.MX.sym(n, x.numel()) for n, x in zip(name_in, inputs)]
-        got = arguments.call(mx)
-        done = [call(got[0][k], got[k + 1]) for k, (_, _, call, _) in enumerate(self.calls)]
+        got, done = arguments.call(mx), []
+        at = 1
+        for k, (_, args, call, _) in enumerate(self.calls):
+            done += call.call([got[0][k], *got[at:at + len(args)]])
+            at += len(args)
         return casadi.Function(name, mx, rest.call([*mx, *done]), name_in, name_out)
 
 

@@ -11,7 +11,6 @@ A body without a shape counts as always fully submerged.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
@@ -181,8 +180,7 @@ def submerged(geom: SurfaceGeometry, height, n_b, n_bodies, guard=everywhere):
         reach = (np.abs(up) * geom.mesh_half_extents).sum(axis=-1)  # bounding-box half height
         wet_part = less(centre - reach, 0.0)
         crosses = where(wet_part, less(0.0, centre + reach), False)  # maybe piercing: the mesh's cut decides
-        cuts = [guard(crosses[k], partial(mesh_cut, mesh_body(geom, k)), height[i][k:k + 1], up[k:k + 1])
-                for k in range(len(i))]
+        cuts = [guard(crosses[k], mesh_cut, mesh_body(geom, k), height[i][k:k + 1], up[k:k + 1]) for k in range(len(i))]
         cut_fraction, cut_shift = (np.concatenate(c) for c in zip(*cuts))
         fraction[i] = where(wet_part, where(crosses, cut_fraction, 1.0), 0.0)
         shift[i] = where(crosses[:, None], cut_shift, 0.0)
