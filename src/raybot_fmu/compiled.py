@@ -254,6 +254,54 @@ def repeat_until(name: str, body: casadi.Function, times: int, flag: int) -> cas
     return casadi.Function(name, [s, *k], [level(s[flag], s, *k)])
 
 
+def everywhere(condition, fn, owner, *args):
+    """fn(owner, *args), whatever the condition: the `guard` of a numpy evaluation (its caller selects with
+    `where`)."""
+    return fn(owner, *args)
+
+
+class Guards:
+    """The `guard` of a traced Function whose costly pieces run only where they are needed:
+    guard(condition, fn, owner, *args) stands for fn(owner, *args) where the traced scalar `condition` is true and
+    for zeros of the same shapes where it is false (the caller discards them with `where`, as it discards fn's
+    values when both sides are evaluated: `everywhere`). fn, written with numpy, is traced alone (`traced`: owners
+    of equal content share one Function, so the C has it once); the call returns object arrays of fresh SX
+    symbols for its outputs, and `function` composes the traced Function with the recorded calls, each a CasADi
+    conditional (it evaluates only the branch taken). The conditions and the arguments must depend on the
+    Function's inputs only (not on another guarded call's outputs)."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.calls = []  # (condition, argument columns, conditional Function, output symbol columns)
+
+    def __call__(self, condition, fn, owner, *args):
+        taken, shapes = traced(owner, fn, [np.shape(a) for a in args], f"{fn.__name__}_{content_key(owner)[:12]}")
+        inputs = [casadi.SX.sym(f"a{i}", taken.numel_in(i)) for i in range(taken.n_in())]
+        skipped = casadi.Function(f"{taken.name()}_skipped", inputs,
+                                  [casadi.SX.zeros(taken.numel_out(i)) for i in range(taken.n_out())])
+        outputs = [symbols(f"{self.name}_{len(self.calls)}_{i}", s) for i, s in enumerate(shapes)]
+        self.calls.append((condition, [column(a) for a in args],
+                           casadi.Function.conditional(f"{taken.name()}_guard", [skipped], taken), [x for x, _ in outputs]))
+        return [a for _, a in outputs]
+
+    def function(self, name: str, inputs, outputs, name_in, name_out, options) -> casadi.Function:
+        """The Function `name` of the SX columns `inputs` -> `outputs` (traced with this guard) that evaluates
+        each recorded call only where its condition holds (an SX Function when nothing was recorded)."""
+        if not self.calls:
+            return casadi.Function(name, inputs, outputs, name_in, name_out, options)
+        arguments = casadi.Function(f"{name}_guards", inputs, [column([c for c, *_ in self.calls]),
+                                                               *(a for _, args, _, _ in self.calls for a in args)], options)
+        rest = casadi.Function(f"{name}_guarded", [*inputs, *(o for *_, outs in self.calls for o in outs)], outputs,
+                               options)
+        mx = [casadi.MX.sym(n, x.numel()) for n, x in zip(name_in, inputs)]
+        got, done = arguments.call(mx), []
+        at = 1
+        for k, (_, args, call, _) in enumerate(self.calls):
+            done += call.call([got[0][k], *got[at:at + len(args)]])
+            at += len(args)
+        return casadi.Function(name, mx, rest.call([*mx, *done]), name_in, name_out)
+
+
 # --- a component's whole step ------------------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
@@ -316,11 +364,12 @@ def refusal(p: casadi.SX, ok) -> casadi.SX:
     return casadi.vertcat(code, value)
 
 
-def whole_step(name: str, parameters, n_x: int, n_u: int, configure, step) -> StepFunctions:
+def whole_step(name: str, parameters, n_x: int, n_u: int, configure, step, guarded: bool = False) -> StepFunctions:
     """The StepFunctions of a component whose constants c are its parameters p (c = p), traced from
     configure(p) -> (x0, y0, h_max, ok) and step(x, u, p, h) -> (x+, y), written with numpy on object arrays
     (ok: one condition per parameter, all of them together making p usable). `parameters` are the
-    component's Parameter table, in port order; step's status is always (0, 0) (no iteration)."""
+    component's Parameter table, in port order; step's status is always (0, 0) (no iteration). `guarded`:
+    step is called as step(x, u, p, h, guard) with a `Guards` (its guarded pieces run only where needed)."""
     n_p = len(parameters)
     p_sx, p = symbols("p", (n_p,))
     x0, y0, h_max, ok = configure(p)
@@ -328,14 +377,14 @@ def whole_step(name: str, parameters, n_x: int, n_u: int, configure, step) -> St
     u_sx, u = symbols("u", (n_u,))
     c_sx, c = symbols("c", (n_p,))
     h_sx, h = symbols("h", (1,))
-    x_next, y = step(x, u, c, h[0])
+    guard = Guards(name)
+    x_next, y = step(x, u, c, h[0], guard) if guarded else step(x, u, c, h[0])
     options = {"cse": True}
     configure_fn = casadi.Function(
         f"{name}_configure", [p_sx], [column(x0), column(y0), p_sx, column([h_max]), refusal(p_sx, list(ok))],
         ["p"], ["x0", "y0", "c", "h_max", "status"], options)
-    step_fn = casadi.Function(f"{name}_step", [x_sx, u_sx, c_sx, h_sx],
-                              [column(x_next), column(y), casadi.SX.zeros(2, 1)],
-                              ["x", "u", "c", "h"], ["x_next", "y", "status"], options)
+    step_fn = guard.function(f"{name}_step", [x_sx, u_sx, c_sx, h_sx], [column(x_next), column(y), casadi.SX.zeros(2, 1)],
+                             ["x", "u", "c", "h"], ["x_next", "y", "status"], options)
     return StepFunctions(configure_fn, step_fn, tuple(q.rule for q in parameters))
 
 
