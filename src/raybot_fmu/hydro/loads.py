@@ -7,7 +7,8 @@ except -M_A nu_dot, because M_A is an inertia of the dynamics (HydroModel.added_
 Gravity is the dynamics' too. Bodies are hydrodynamically independent (seed II.C).
 `loads` is written once with numpy and is only evaluated compiled: `step_functions` traces it with
 CasADi SX object arrays (value-dependent choices such as the surface cut's cases and stall go through
-spatial.less/where), the parameters (`parameters.py`) entering as a vector, into the component's whole
+spatial.less/where; a mesh body's surface cut runs only when its bounding box crosses the surface,
+compiled.Guards), the parameters (`parameters.py`) entering as a vector, into the component's whole
 step: x = (t, Jones lag states), u = the body states, y = the wrenches. HydrodynamicLoads.fmu and
 `fluid_wrenches` evaluate that one Function; fluid_wrenches checks the inputs in Python.
 """
