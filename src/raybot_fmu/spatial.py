@@ -190,9 +190,11 @@ def quat_exp(phi):
     """exp(phi/2) as a unit quaternion: (cos(|phi|/2), sin(|phi|/2) phi/|phi|) (phi a rotation vector)."""
     phi = as_array(phi)
     angle = np.sqrt(np.einsum("...i,...i->...", phi, phi))[..., None]
-    # a = angle unless angle < 1e-284, where sin(a/2)/a is exactly 1/2 in floating point either way
+    # a = angle unless angle < 1e-284, where sin(a/2)/a is exactly 1/2 and cos(a/2) exactly 1 in floating point
+    # either way; sin and cos of the one argument a/2 compile to one sincos call (bitwise the same as the two)
     a = angle + 1e-300
-    return np.concatenate([np.cos(0.5 * angle), (np.sin(0.5 * a) / a) * phi], axis=-1)
+    half = 0.5 * a
+    return np.concatenate([np.cos(half), (np.sin(half) / a) * phi], axis=-1)
 
 
 def quat_log(q):
