@@ -61,8 +61,7 @@ def test_compiled_phases_equal_their_numpy_evaluation(moving):
     assert np.abs(nu_added).max() > 0  # the added mass term is exercised
 
     dR = quat_to_R(quat_exp(0.5 * h * s.nu[:, 3:]))
-    jac_inv = kernels.midpoint_matrix(model, np.array([h]), mu, dR)
-    args = (np.array([h]), mu + 0.01, s.nu[:, 3:], mu, dR, jac_inv, nu_added, s.r, s.q)
+    args = (np.array([h]), mu + 0.01, s.nu[:, 3:], mu, dR, nu_added, s.r, s.q)
     compiled = [x.copy() for x in model.kernels.predict(*args)]
     direct = kernels.predict(model, *args)
     assert len(compiled) == len(direct) == 9  # with the joint coordinates: the hinge has a limit

@@ -123,11 +123,11 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     system = sx("system", packed_system, [3 * N, 4 * N, ns, n_c])
     nJ, nD = int(keep_J.sum()), int(keep_data.sum())
 
-    # -- start: the free momentum, M^-1 M_A nu and the midpoint Newton's iteration matrix of the step
+    # -- start: the free momentum, M^-1 M_A nu and the first guess of the midpoint rate
     def start_outputs(r, q, nu, w, e, h, c):
         m = m_of(c)
         _, mu_free, nu_added = kernels.start(m, r.reshape(N, 3), q.reshape(N, 4), nu.reshape(N, 6), w.reshape(N, 6), e, h)
-        return [column(mu_free), column(nu_added), column(kernels.midpoint_matrix(m, h, mu_free, np.eye(3)))]
+        return [column(mu_free), column(nu_added), column(kernels.free_rate(m, mu_free, nu_added))]
     start = sx("start", start_outputs, [3 * N, 4 * N, 6 * N, 6 * N, nc, 1, n_c])
 
     # -- one prediction (NEWTON_STEPS updates), and Newton to its tolerance
@@ -135,17 +135,16 @@ def step_function(model: MultibodyModel) -> casadi.Function:
         .add("q", 4 * N).add("err", nr).add("eta", nc if has_limits else 0).add("rate", nc if has_limits else 0) \
         .add("done", 1)
 
-    def newton_pass(s, h, mu, jac_inv, nu_added, r, q, c):
+    def newton_pass(s, h, mu, nu_added, r, q, c):
         p = pred.split(s)
         out = kernels.predict(m_of(c), h, mu.reshape(N, 6), p["w"].reshape(N, 3), p["mu_prev"].reshape(N, 6),
-                              p["dR"].reshape(N, 3, 3), jac_inv.reshape(N, 3, 3), nu_added.reshape(N, 6),
-                              r.reshape(N, 3), q.reshape(N, 4))
+                              p["dR"].reshape(N, 3, 3), nu_added.reshape(N, 6), r.reshape(N, 3), q.reshape(N, 4))
         w_half, g, dR_half, nu_p, r_p, q_p, err, *joint = out
         done = casadi.le(_max_abs(g), 1e-14 * (1.0 + _max_abs(w_half)))
         return [casadi.vertcat(column(w_half), column(dR_half), column(mu), column(nu_p), column(r_p), column(q_p),
                                column(err), *(column(j) for j in joint), done)]
     newton = repeat_until(f"newton_{tag}", sx("newton_pass", newton_pass,
-                                                       [pred.size, 1, 6 * N, 9 * N, 6 * N, 3 * N, 4 * N, n_c]),
+                                                       [pred.size, 1, 6 * N, 6 * N, 3 * N, 4 * N, n_c]),
                           -(-NEWTON_LIMIT // NEWTON_STEPS), pred.parts["done"].start)
 
     # -- the limit check and the residual of a prediction
@@ -182,9 +181,9 @@ def step_function(model: MultibodyModel) -> casadi.Function:
 
     solve_step = sx("solve", lambda s, J, data, h: impulse_update(s, J, data, h, False), [pos.size, nJ, nD, 1])
 
-    S, mu_free, jac_inv, nu_added, r0, q0, c, h, J0s, D0s = (casadi.MX.sym(n, k) for n, k in (
-        ("s", pos.size), ("mu_free", 6 * N), ("jac_inv", 9 * N), ("nu_added", 6 * N), ("r", 3 * N), ("q", 4 * N),
-        ("c", n_c), ("h", 1), ("J0", nJ), ("D0", nD)))
+    S, mu_free, nu_added, r0, q0, c, h, J0s, D0s = (casadi.MX.sym(n, k) for n, k in (
+        ("s", pos.size), ("mu_free", 6 * N), ("nu_added", 6 * N), ("r", 3 * N), ("q", 4 * N), ("c", n_c), ("h", 1),
+        ("J0", nJ), ("D0", nD)))
     P = pos.split(S)
     if has_limits:  # with a limit on, the rows it switches on need their own factor
         def limited_solve(s, r, q, c, h):
@@ -206,7 +205,7 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     pp = pred.split(P["pred"])
     seed = casadi.vertcat(pp["w"], pp["dR"], pp["mu_prev"], pp["nu"], pp["r"], pp["q"], pp["err"], pp["eta"],
                           pp["rate"], casadi.MX(0.0))
-    new_pred = newton(seed, h, mu_free + impulse, jac_inv, nu_added, r0, q0, c)
+    new_pred = newton(seed, h, mu_free + impulse, nu_added, r0, q0, c)
 
     def check_state(p_new, active, bound, iterations, c):
         q_ = pred.split(p_new)
@@ -216,7 +215,7 @@ def step_function(model: MultibodyModel) -> casadi.Function:
                                casadi.le(residual, tol))]
     checker = sx("check", check_state, [pred.size, nl, nl, 1, n_c])
     checked = checker(new_pred, P["active"], P["bound"], P["iterations"], c)
-    position_pass = casadi.Function(f"position_pass_{tag}", [S, mu_free, jac_inv, nu_added, r0, q0, c, h, J0s, D0s],
+    position_pass = casadi.Function(f"position_pass_{tag}", [S, mu_free, nu_added, r0, q0, c, h, J0s, D0s],
                                     [casadi.vertcat(impulse, new_pred, checked)])
     position = repeat_until(f"position_{tag}", position_pass, max(model.max_iterations - 1, 0),
                             pos.parts["done"].start)
@@ -239,12 +238,10 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     n_cache = nJ + nD + 1 if constrained else 0
     X, U, C, H = (casadi.MX.sym("x", 19 * N + n_cache), casadi.MX.sym("u", 6 * N + nc), casadi.MX.sym("c", n_c),
                   casadi.MX.sym("h"))
-    r, q, nu, acc, cache = casadi.vertsplit(X, [0, 3 * N, 7 * N, 13 * N, 19 * N, 19 * N + n_cache])
-    mu_f, nu_a, jac_f = start(r, q, nu, U[:6 * N], U[6 * N:], H, C)
-    w_guess = casadi.vec(casadi.reshape(nu, 6, N)[3:, :] + 0.5 * H * casadi.reshape(acc, 6, N)[3:, :])
+    r, q, nu, _, cache = casadi.vertsplit(X, [0, 3 * N, 7 * N, 13 * N, 19 * N, 19 * N + n_cache])
+    mu_f, nu_a, w_guess = start(r, q, nu, U[:6 * N], U[6 * N:], H, C)
     eye = casadi.DM(np.tile(np.eye(3).T.ravel(), N))
-    first = newton(casadi.vertcat(w_guess, eye, mu_f, casadi.MX.zeros(pred.size - 18 * N)), H, mu_f, jac_f, nu_a, r, q,
-                   C)
+    first = newton(casadi.vertcat(w_guess, eye, mu_f, casadi.MX.zeros(pred.size - 18 * N)), H, mu_f, nu_a, r, q, C)
     s0 = casadi.vertcat(casadi.MX.zeros(6 * N), first, checker(first, casadi.MX.zeros(nl), casadi.MX.zeros(nl),
                                                               casadi.MX(0.0), C))
     if constrained:  # the plain system at the start pose: the last step's, unless it had a limit row on
@@ -252,7 +249,7 @@ def step_function(model: MultibodyModel) -> casadi.Function:
         kept = casadi.Function(f"kept_{tag}", [r0, q0, c, J0s, D0s], [J0s, D0s])
         J_start, D_start = casadi.Function.conditional(f"start_system_{tag}", [fresh], kept)(
             cache[-1], r, q, C, cache[:nJ], cache[nJ:nJ + nD])
-        s_end = position(s0, mu_f, jac_f, nu_a, r, q, C, H, J_start, D_start)
+        s_end = position(s0, mu_f, nu_a, r, q, C, H, J_start, D_start)
     else:
         s_end = s0
     fin = pos.split(s_end)

@@ -29,7 +29,7 @@ from ..compiled import compiled
 from ..linalg import block_ldl, block_ldl_solve, elimination_pattern, inverse
 from ..spatial import cross, less, quat_exp, quat_to_R, where
 
-NEWTON_STEPS = 3  # simplified-Newton updates of the midpoint rate per predict call
+NEWTON_STEPS = 2  # simplified-Newton updates of the midpoint rate per predict call
 
 # the inertial frame as body N: at the origin, identity orientation, at rest
 _WORLD_R, _WORLD_Q, _WORLD_NU = np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), np.zeros((1, 6))
@@ -83,28 +83,30 @@ def _midpoint_residual(model, h, w_half, X, added_w):
     return g, X_half, dR_half
 
 
-def midpoint_matrix(model, h, mu, dR):
-    """jac^-1 (N, 3, 3) of predict's simplified Newton: jac = I - h/2 B_w dT/dtheta, the derivative of its residual
-    g(w_half) = w_half - [B T(exp(h w_half / 2)) X]_w at the rotated momentum T(dR) X, X = to_cg mu (N, 6) about each
-    origin; the engine takes it once per step, at the free momentum and dR = I, for every prediction of the step."""
-    X = np.einsum("nij,nj->ni", model.to_cg, mu).reshape(model.n_bodies, 2, 3)
-    return _inv3(np.eye(3) - 0.5 * h * (model.B[:, 3:] @ rotate_cg_momentum_jacobian(rotate_cg_momentum(X, dR))))
+def free_rate(model, mu, nu_added):
+    """[B X]_w + [M^-1 M_A nu]_w = [M^-1 mu]_w + [M^-1 M_A nu]_w (N, 3), X = to_cg mu: predict's midpoint rate
+    without the step's rotation, the engine's first guess for the free momentum mu (N, 6) about each origin."""
+    X = np.einsum("nij,nj->ni", model.to_cg, mu)
+    return np.einsum("nij,nj->ni", model.B[:, 3:], X) + nu_added[:, 3:]
 
 
-def predict(model, h, mu, w_prev, mu_prev, dR_prev, jac_inv, nu_added, r, q):
+def predict(model, h, mu, w_prev, mu_prev, dR_prev, nu_added, r, q):
     """Motion over one step for the body momentum mu (N, 6) about each origin (frames at t), and the joint
     errors at its end.
 
     Midpoint rate w_half = [B T(exp(h w_half / 2)) X]_w + [M^-1 M_A nu]_w with X = (p, h_G) = to_cg mu and
-    B = M^-1 [[I, 0], [S(r_g), I]] (B X = M^-1 mu), solved by NEWTON_STEPS simplified-Newton updates with the
-    given iteration matrix jac^-1 (midpoint_matrix) from the last solution (w_prev for mu_prev, midpoint rotation
-    dR_prev) moved to first order by the change of momentum, dw = jac^-1 B_w T(dR_prev) dX. Then
-    dR = exp(h w_half), the CG moves by dc = h exp(h w_half / 2) v_G,half, nu+ = B T(dR) X + M^-1 M_A nu
-    and the pose advances by rigid_body.advance_pose. Returns (w_half, g (its residual), dR_half, nu+,
-    r+, q+, C+ (n_rows,)[, eta+, eta_dot+ (n_coords,) when some joint has a limit]).
+    B = M^-1 [[I, 0], [S(r_g), I]] (B X = M^-1 mu), solved by NEWTON_STEPS simplified-Newton updates from
+    the last solution (w_prev for mu_prev, midpoint rotation dR_prev) moved to first order by the change
+    of momentum, dw = jac^-1 B_w T(dR_prev) dX, with jac = I - h/2 B_w dT/dtheta at T(dR_prev) X (this momentum
+    in the last solution's midpoint frame). Then dR = exp(h w_half), the CG moves by
+    dc = h exp(h w_half / 2) v_G,half, nu+ = B T(dR) X + M^-1 M_A nu and the pose advances by
+    rigid_body.advance_pose. Returns (w_half, g (its residual), dR_half, nu+, r+, q+, C+ (n_rows,)[, eta+,
+    eta_dot+ (n_coords,) when some joint has a limit]).
     """
     N, B_w, added_w = model.n_bodies, model.B[:, 3:], nu_added[:, 3:]
     X, X_prev = (np.einsum("nij,nj->ni", model.to_cg, m).reshape(N, 2, 3) for m in (mu, mu_prev))
+    jac = np.eye(3) - 0.5 * h * (B_w @ rotate_cg_momentum_jacobian(rotate_cg_momentum(X, dR_prev)))
+    jac_inv = _inv3(jac)
     dX = rotate_cg_momentum(X - X_prev, dR_prev).reshape(N, 6)
     w_half = w_prev + np.einsum("nij,nj->ni", jac_inv, np.einsum("nij,nj->ni", B_w, dX))
     for _ in range(NEWTON_STEPS):
@@ -307,8 +309,7 @@ class Kernels:
         N, nc = model.n_bodies, model.coords.size
         self._model = model
         self._phases = {"start": (start, [(N, 3), (N, 4), (N, 6), (N, 6), (nc,), (1,)]),
-                        "predict": (predict, [(1,), (N, 6), (N, 3), (N, 6), (N, 3, 3), (N, 3, 3), (N, 6), (N, 3),
-                                              (N, 4)]),
+                        "predict": (predict, [(1,), (N, 6), (N, 3), (N, 6), (N, 3, 3), (N, 6), (N, 3), (N, 4)]),
                         "system": (system_rows, [(N, 3), (N, 4)]),
                         "coordinates": (joint_coordinates, [(N, 3), (N, 4), (N, 6)])}
 
