@@ -127,7 +127,7 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     def start_outputs(r, q, nu, w, e, h, c):
         m = m_of(c)
         _, mu_free, nu_added = kernels.start(m, r.reshape(N, 3), q.reshape(N, 4), nu.reshape(N, 6), w.reshape(N, 6), e, h)
-        return [column(mu_free), column(nu_added), column(kernels.free_rate(m, mu_free, nu_added))]
+        return [column(mu_free), column(nu_added), column(kernels.free_rate(m, h, mu_free, nu_added))]
     start = sx("start", start_outputs, [3 * N, 4 * N, 6 * N, 6 * N, nc, 1, n_c])
 
     # -- one prediction (NEWTON_STEPS updates), and Newton to its tolerance

@@ -83,11 +83,13 @@ def _midpoint_residual(model, h, w_half, X, added_w):
     return g, X_half, dR_half
 
 
-def free_rate(model, mu, nu_added):
-    """[B X]_w + [M^-1 M_A nu]_w = [M^-1 mu]_w + [M^-1 M_A nu]_w (N, 3), X = to_cg mu: predict's midpoint rate
-    without the step's rotation, the engine's first guess for the free momentum mu (N, 6) about each origin."""
-    X = np.einsum("nij,nj->ni", model.to_cg, mu)
-    return np.einsum("nij,nj->ni", model.B[:, 3:], X) + nu_added[:, 3:]
+def free_rate(model, h, mu, nu_added):
+    """The engine's first guess of predict's midpoint rate for the free momentum mu (N, 6) about each origin: its
+    fixed point with the step's rotation linearized, iterated twice from no rotation, w0 = [B X]_w + [M^-1 M_A nu]_w,
+    w = [B (X + X x h w0 / 2)]_w + [M^-1 M_A nu]_w (X = to_cg mu; exp(S(theta)) X ~ X + X x theta, rows)."""
+    B_w, X = model.B[:, 3:], np.einsum("nij,nj->ni", model.to_cg, mu).reshape(model.n_bodies, 2, 3)
+    w0 = np.einsum("nij,nj->ni", B_w, X.reshape(-1, 6)) + nu_added[:, 3:]
+    return w0 + np.einsum("nij,nj->ni", B_w, cross(X, 0.5 * h * w0[:, None, :]).reshape(-1, 6))
 
 
 def predict(model, h, mu, w_prev, mu_prev, dR_prev, nu_added, r, q):
