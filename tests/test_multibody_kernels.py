@@ -143,6 +143,23 @@ def test_a_fast_spin_returns_to_its_start_forward_and_back_with_the_midpoint_new
     assert np.abs(state.q - start.q).max() < 1e-10 and np.abs(state.r - start.r).max() < 1e-11
 
 
+def test_a_step_whose_midpoint_newton_stops_above_its_tolerance_is_reported_not_converged():
+    # 200 rad/s at dt = 10 ms turns the body 2 rad in a step: the simplified Newton of the midpoint rate does not
+    # meet its tolerance in its 20 updates, and the step says so (a free body has no position or velocity stage
+    # whose flag could carry it); at 40 rad/s the same body converges
+    body = BodySpec(name="body", mass=2.0, inertia=np.diag([0.1, 0.2, 0.3]),
+                    center_of_gravity=np.array([0.05, 0, 0.02]))
+    flags = []
+    for rate in (40.0, 200.0):
+        spec = validate_vehicle(VehicleSpec(name="spin", bodies=(body,), gravity=0.0,
+                                            initial=InitialSpec(angular_velocity=np.array([0.5, rate, 0.3]))))
+        model = compile_model(spec)
+        state = step(model, initial_state(model, spec), np.zeros((1, 6)), np.zeros(0), 1e-2)
+        assert np.all(np.isfinite(state.nu))
+        flags.append(state.converged)
+    assert flags == [True, False]
+
+
 def _system_at(model, state, limits_on):
     """The solver rows J at a state (numbers) and a mask with the limit rows on or off."""
     _, J_all = kernels.system_rows(model, state.r, state.q)

@@ -236,22 +236,23 @@ def sx_function(name: str, fn, sizes, n_out: int | None = None) -> casadi.Functi
                            {"cse": True})
 
 
-def repeat_until(name: str, body: casadi.Function, times: int, flag: int) -> casadi.Function:
-    """(s, k...) -> s after at most `times` applications of body(s, k...) -> s, stopping once s[flag] is 1: an
-    iteration with early exit as one graph of nested conditionals (CasADi's conditional evaluates only the branch
+def repeat_until(name: str, body: casadi.Function, times: int, flag: int) -> Callable:
+    """loop(s, k...) -> s (MX) after at most `times` applications of body(s, k...) -> s, stopping once s[flag] is 1:
+    an iteration with early exit as one graph of nested conditionals (CasADi's conditional evaluates only the branch
     taken). Level j (j passes left) hands s on unchanged once it is done, else applies body and passes the result
-    to level j - 1 — so an exit after n passes copies s about n + 2 times, whatever `times` is."""
+    to level j - 1 — so an exit after n passes copies s about n + 1 times, whatever `times` is. `loop` puts the call
+    of the outermost level into the caller's graph (a Function around it would copy s once more)."""
+    if not times:
+        return lambda s, *k: s
     s = casadi.MX.sym("s", body.numel_in(0))
     k = [casadi.MX.sym(f"k{i}", body.numel_in(i)) for i in range(1, body.n_in())]
-    if not times:
-        return casadi.Function(name, [s, *k], [s])
     skip = casadi.Function(f"{name}_skip", [s, *k], [s])
     after = body(s, *k)
     level = casadi.Function.conditional(f"{name}_1", [body], skip)  # (done, s, k...): s if done, else a pass
     for j in range(2, times + 1):
         go = casadi.Function(f"{name}_go{j}", [s, *k], [level(after[flag], after, *k)])  # a pass, then level j - 1
         level = casadi.Function.conditional(f"{name}_{j}", [go], skip)
-    return casadi.Function(name, [s, *k], [level(s[flag], s, *k)])
+    return lambda s, *k: level(s[flag], s, *k)
 
 
 # --- a component's whole step ------------------------------------------------------------------------

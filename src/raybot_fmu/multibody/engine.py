@@ -244,12 +244,14 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     first = newton(casadi.vertcat(w_guess, eye, mu_f, casadi.MX.zeros(pred.size - 18 * N)), H, mu_f, nu_a, r, q, C)
     s0 = casadi.vertcat(casadi.MX.zeros(6 * N), first, checker(first, casadi.MX.zeros(nl), casadi.MX.zeros(nl),
                                                               casadi.MX(0.0), C))
-    if constrained:  # the plain system at the start pose: the last step's, unless it had a limit row on
-        fresh = casadi.Function(f"fresh_{tag}", [r0, q0, c, J0s, D0s], system(r0, q0, casadi.DM(plain_mask), c)[1:3])
-        kept = casadi.Function(f"kept_{tag}", [r0, q0, c, J0s, D0s], [J0s, D0s])
-        J_start, D_start = casadi.Function.conditional(f"start_system_{tag}", [fresh], kept)(
-            cache[-1], r, q, C, cache[:nJ], cache[nJ:nJ + nD])
-        s_end = position(s0, mu_f, nu_a, r, q, C, H, J_start, D_start)
+    if constrained:  # the plain system at the start pose: the last step's (passed on, not copied), unless it had a
+        # limit row on
+        inputs = [S, mu_free, nu_added, r0, q0, c, h, J0s, D0s]
+        fresh = casadi.Function(f"fresh_{tag}", inputs, [position(
+            S, mu_free, nu_added, r0, q0, c, h, *system(r0, q0, casadi.DM(plain_mask), c)[1:3])])
+        kept = casadi.Function(f"kept_{tag}", inputs, [position(*inputs)])
+        s_end = casadi.Function.conditional(f"start_system_{tag}", [fresh], kept)(
+            cache[-1], s0, mu_f, nu_a, r, q, C, H, cache[:nJ], cache[nJ:nJ + nD])
     else:
         s_end = s0
     fin = pos.split(s_end)
@@ -276,11 +278,11 @@ def step_function(model: MultibodyModel) -> casadi.Function:
         v_end = vel.split(velocity(v_start, J_after, D_after, mask_after, C))
         nu_new, vel_res = v_end["nu"], v_end["residual"]
         pos_res = casadi.mmax(casadi.fabs(err_after)) if nr else casadi.MX(0.0)
-        converged = casadi.logic_and(fin["done"], v_end["done"])
+        converged = casadi.logic_and(casadi.logic_and(fin["done"], v_end["done"]), p_end["done"])
         reusable = 1.0 - casadi.mmax(mask_after[nr:]) if has_limits else casadi.MX(1.0)
         cache_new = casadi.vertcat(J_after, D_after, reusable)
     else:
-        vel_res, pos_res, converged, cache_new = casadi.MX(0.0), casadi.MX(0.0), casadi.MX(1.0), casadi.MX(0, 1)
+        vel_res, pos_res, converged, cache_new = casadi.MX(0.0), casadi.MX(0.0), p_end["done"], casadi.MX(0, 1)
     acc_new = (nu_new - nu) / H
     report = casadi.vertcat(fin["iterations"], pos_res, vel_res, converged)
     return casadi.Function(f"multibody_step_{tag}", [X, U, C, H],
