@@ -127,7 +127,7 @@ def test_model_pickles_without_kernels_and_steps_the_same(moving):
 
 
 def test_a_fast_spin_returns_to_its_start_forward_and_back_with_the_midpoint_newton_converged():
-    # at 40 rad/s and dt = 10 ms one pass (three Newton updates) does not meet the midpoint tolerance: the
+    # at 40 rad/s and dt = 10 ms one pass (two Newton updates) does not meet the midpoint tolerance: the
     # step's Newton loop passes again until it does. The implicit midpoint rule is then time-symmetric: 50 steps
     # forward and 50 back return to the start (an unconverged rate breaks that: 5e-2 rad/s with one pass)
     body = BodySpec(name="body", mass=2.0, inertia=np.diag([0.1, 0.2, 0.3]),
