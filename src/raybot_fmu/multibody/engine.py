@@ -123,11 +123,11 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     system = sx("system", packed_system, [3 * N, 4 * N, ns, n_c])
     nJ, nD = int(keep_J.sum()), int(keep_data.sum())
 
-    # -- start: the free momentum and M^-1 M_A nu
+    # -- start: the free momentum, M^-1 M_A nu and the first guess of the midpoint rate
     def start_outputs(r, q, nu, w, e, h, c):
-        _, mu_free, nu_added = kernels.start(m_of(c), r.reshape(N, 3), q.reshape(N, 4), nu.reshape(N, 6),
-                                             w.reshape(N, 6), e, h)
-        return [column(mu_free), column(nu_added)]
+        m = m_of(c)
+        _, mu_free, nu_added = kernels.start(m, r.reshape(N, 3), q.reshape(N, 4), nu.reshape(N, 6), w.reshape(N, 6), e, h)
+        return [column(mu_free), column(nu_added), column(kernels.free_rate(m, h, mu_free, nu_added))]
     start = sx("start", start_outputs, [3 * N, 4 * N, 6 * N, 6 * N, nc, 1, n_c])
 
     # -- one prediction (NEWTON_STEPS updates), and Newton to its tolerance
@@ -238,19 +238,20 @@ def step_function(model: MultibodyModel) -> casadi.Function:
     n_cache = nJ + nD + 1 if constrained else 0
     X, U, C, H = (casadi.MX.sym("x", 19 * N + n_cache), casadi.MX.sym("u", 6 * N + nc), casadi.MX.sym("c", n_c),
                   casadi.MX.sym("h"))
-    r, q, nu, acc, cache = casadi.vertsplit(X, [0, 3 * N, 7 * N, 13 * N, 19 * N, 19 * N + n_cache])
-    mu_f, nu_a = start(r, q, nu, U[:6 * N], U[6 * N:], H, C)
-    w_guess = casadi.vec(casadi.reshape(nu, 6, N)[3:, :] + 0.5 * H * casadi.reshape(acc, 6, N)[3:, :])
+    r, q, nu, _, cache = casadi.vertsplit(X, [0, 3 * N, 7 * N, 13 * N, 19 * N, 19 * N + n_cache])
+    mu_f, nu_a, w_guess = start(r, q, nu, U[:6 * N], U[6 * N:], H, C)
     eye = casadi.DM(np.tile(np.eye(3).T.ravel(), N))
     first = newton(casadi.vertcat(w_guess, eye, mu_f, casadi.MX.zeros(pred.size - 18 * N)), H, mu_f, nu_a, r, q, C)
     s0 = casadi.vertcat(casadi.MX.zeros(6 * N), first, checker(first, casadi.MX.zeros(nl), casadi.MX.zeros(nl),
                                                               casadi.MX(0.0), C))
-    if constrained:  # the plain system at the start pose: the last step's, unless it had a limit row on
-        fresh = casadi.Function(f"fresh_{tag}", [r0, q0, c, J0s, D0s], system(r0, q0, casadi.DM(plain_mask), c)[1:3])
-        kept = casadi.Function(f"kept_{tag}", [r0, q0, c, J0s, D0s], [J0s, D0s])
-        J_start, D_start = casadi.Function.conditional(f"start_system_{tag}", [fresh], kept)(
-            cache[-1], r, q, C, cache[:nJ], cache[nJ:nJ + nD])
-        s_end = position(s0, mu_f, nu_a, r, q, C, H, J_start, D_start)
+    if constrained:  # the plain system at the start pose: the last step's (passed on, not copied), unless it had a
+        # limit row on
+        inputs = [S, mu_free, nu_added, r0, q0, c, h, J0s, D0s]
+        fresh = casadi.Function(f"fresh_{tag}", inputs, [position(
+            S, mu_free, nu_added, r0, q0, c, h, *system(r0, q0, casadi.DM(plain_mask), c)[1:3])])
+        kept = casadi.Function(f"kept_{tag}", inputs, [position(*inputs)])
+        s_end = casadi.Function.conditional(f"start_system_{tag}", [fresh], kept)(
+            cache[-1], s0, mu_f, nu_a, r, q, C, H, cache[:nJ], cache[nJ:nJ + nD])
     else:
         s_end = s0
     fin = pos.split(s_end)
@@ -277,11 +278,11 @@ def step_function(model: MultibodyModel) -> casadi.Function:
         v_end = vel.split(velocity(v_start, J_after, D_after, mask_after, C))
         nu_new, vel_res = v_end["nu"], v_end["residual"]
         pos_res = casadi.mmax(casadi.fabs(err_after)) if nr else casadi.MX(0.0)
-        converged = casadi.logic_and(fin["done"], v_end["done"])
+        converged = casadi.logic_and(casadi.logic_and(fin["done"], v_end["done"]), p_end["done"])
         reusable = 1.0 - casadi.mmax(mask_after[nr:]) if has_limits else casadi.MX(1.0)
         cache_new = casadi.vertcat(J_after, D_after, reusable)
     else:
-        vel_res, pos_res, converged, cache_new = casadi.MX(0.0), casadi.MX(0.0), casadi.MX(1.0), casadi.MX(0, 1)
+        vel_res, pos_res, converged, cache_new = casadi.MX(0.0), casadi.MX(0.0), p_end["done"], casadi.MX(0, 1)
     acc_new = (nu_new - nu) / H
     report = casadi.vertcat(fin["iterations"], pos_res, vel_res, converged)
     return casadi.Function(f"multibody_step_{tag}", [X, U, C, H],
