@@ -2,7 +2,8 @@
 
 Run:  .venv/bin/python benchmarks/bench_cosim.py [VEHICLE ...] [--stop-time T] [--step-size H] [--repeat N]
                                                  [--output-interval S] [--builds native,pythonfmu]
-                                                 [--masters ours,ours-python,fmpy,libcosim] [--profile]
+                                                 [--masters ours,ours-python,fmpy,libcosim,libcosim-pool]
+                                                 [--profile]
 
 VEHICLE: shipped names or .toml paths (default: raybot_tail and raybot_full, when shipped, else the
 test vehicle tests/data/tail_test.toml). For each vehicle and build of its FMUs (--builds: "native", the
@@ -16,7 +17,11 @@ internal step is >= H), with the masters of --masters:
                says which loop ran)
   ours-python  the same with loop="python" (the master's Python step loop)
   fmpy         fmpy.ssp.simulation.simulate_ssp (Jacobi; including instantiation and extraction)
-  libcosim     libcosimpy CosimExecution.from_ssp_file, simulate_until (step loop only)
+  libcosim     libcosimpy CosimExecution.from_ssp_file, simulate_until (step loop only), with the SSD's algorithm
+               (its osp:FixedStepAlgorithm: the step H and numWorkerThreads 0, the components stepped in the
+               calling thread)
+  libcosim-pool  the same with the step size given to libcosim, which then makes its own fixed-step algorithm:
+               a pool of one worker thread per core steps the components
 RTF = simulated time / wall time (> 1: faster than real time), the best of --repeat runs (the
 machine is shared: the best run is the least disturbed one; the masters take turns, one run each per round,
 so a load that comes and goes disturbs them alike). Under the table, per row: our master's time per step
@@ -75,7 +80,13 @@ def child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: b
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     log_output_level(CosimLogLevel.ERROR)
-    execution = CosimExecution.from_ssp_file(ssp, step_size=int(round(h * 1e9)))
+    if mode == "libcosim":  # the SSD's algorithm: its baseStepSize and numWorkerThreads
+        from raybot_fmu.fmi.ssp import read_ssp
+        if read_ssp(Path(ssp)).step_size != h:
+            raise SystemExit(f"libcosim runs the SSD's step {read_ssp(Path(ssp)).step_size:g} s, not --step-size {h:g}")
+        execution = CosimExecution.from_ssp_file(ssp)
+    else:  # libcosim-pool: a step size given, so libcosim's own fixed-step algorithm with a thread per core
+        execution = CosimExecution.from_ssp_file(ssp, step_size=int(round(h * 1e9)))
     start = time.perf_counter()
     execution.simulate_until(int(round(stop * 1e9)))
     return {"wall": time.perf_counter() - start}
@@ -101,7 +112,7 @@ def _groups(stats: pstats.Stats) -> dict[str, float]:
 
 def _run_child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: bool, every: float | None) -> dict:
     env = dict(os.environ)
-    if mode == "libcosim" and build == "pythonfmu":
+    if mode.startswith("libcosim") and build == "pythonfmu":
         env["LD_PRELOAD"] = str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
     done = subprocess.run([sys.executable, __file__, "--child", mode, vehicle, "--builds", build, "--stop-time",
                            str(stop), "--step-size", str(h)] + (["--profile"] if profile else [])
@@ -149,7 +160,7 @@ def main() -> None:
     vehicles = args.vehicles or default_vehicles()
     builds, masters = args.builds.split(","), args.masters.split(",")
     titles = {"ours": "ours (Gauss-Seidel)", "ours-python": "ours, Python loop", "fmpy": "fmpy simulate_ssp",
-              "libcosim": "libcosim"}
+              "libcosim": "libcosim", "libcosim-pool": "libcosim, its thread pool"}
     for v in vehicles:
         for b in builds:
             _ssp(v, b)  # build (cached) before timing anything

@@ -162,7 +162,10 @@ def run_libcosim(cfg: dict) -> dict:
     from libcosimpy.CosimObserver import CosimObserver
     log_output_level(CosimLogLevel.ERROR)
     h = cfg["steps"][0]
-    execution = CosimExecution.from_ssp_file(cfg["ssp"], step_size=int(round(h * 1e9)))
+    if cfg.get("ssd_algorithm"):  # the SSD's osp:FixedStepAlgorithm: its step (h) and its numWorkerThreads
+        execution = CosimExecution.from_ssp_file(cfg["ssp"])
+    else:
+        execution = CosimExecution.from_ssp_file(cfg["ssp"], step_size=int(round(h * 1e9)))
     observer = CosimObserver.create_time_series()
     execution.add_observer(observer)
     index = {i.name.decode(): i.index for i in execution.slave_infos()}

@@ -84,7 +84,9 @@ def test_ssd_and_ssv_are_schema_valid_and_connect_every_signal(vehicle):
     assert values["dynamics.time_step"] == spec.solver.time_step
     experiment = root.find("ssd:DefaultExperiment", namespaces=ns)
     assert float(experiment.get("stopTime")) == 10.0
-    assert float(root.find(".//osp:FixedStepAlgorithm", namespaces=ns).get("baseStepSize")) == spec.solver.time_step
+    algorithm = root.find(".//osp:FixedStepAlgorithm", namespaces=ns)
+    assert float(algorithm.get("baseStepSize")) == spec.solver.time_step
+    assert algorithm.get("numWorkerThreads") == "0"  # libcosim steps the components in its calling thread
 
 
 @pytest.mark.parametrize("args,message", [

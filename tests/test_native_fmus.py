@@ -24,6 +24,7 @@ from fmpy import extract, read_model_description
 from fmu_common import build, run_child
 from raybot_fmu.components import vehicle_file
 from raybot_fmu.fmi.native.builder import fmi_headers
+from raybot_fmu.fmi.ssp import read_ssp
 from raybot_fmu.system import compile_system
 
 ROOT = Path(__file__).parents[1]
@@ -97,13 +98,16 @@ def test_c_host_runs_each_fmu_without_preload_and_returns_from_main(native, tmp_
         assert np.isfinite(value), (model, done.stdout)
 
 
-def test_libcosim_runs_the_native_ssp_and_agrees_with_our_jacobi_master(native, tmp_path):
+def test_libcosim_runs_the_native_ssp_with_its_own_algorithm_and_agrees_with_our_jacobi_master(native, tmp_path):
+    """libcosim with the SSD's osp:FixedStepAlgorithm (its step and numWorkerThreads 0: stepped in one thread)."""
     pytest.importorskip("libcosimpy")
     model = compile_system(vehicle_file(VEHICLE)[1])
     names = ([f"dynamics.{b}.r[{k}]" for b in model.body.body_names for k in (1, 2, 3)]
              + [f"dynamics.{c}.angle" for c in model.body.coordinate_names] + ["actuator.servo_angle"])
     h, stop = model.body.time_step, 0.5
-    cfg = {"ssp": str(native[0]), "names": names, "steps": [h], "step": h, "stop_time": stop, "jacobi": True}
+    assert read_ssp(native[0]).step_size == h
+    cfg = {"ssp": str(native[0]), "names": names, "steps": [h], "step": h, "stop_time": stop, "jacobi": True,
+           "ssd_algorithm": True}
     lc, ours = run_child("libcosim", cfg, tmp_path), run_child("series", cfg, tmp_path)  # no LD_PRELOAD
     n = min(len(lc["t"]), len(ours["t"]))  # libcosim's time series holds the samples before stop_time
     assert n >= round(stop / h)

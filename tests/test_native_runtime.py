@@ -316,11 +316,17 @@ def test_libcosim_runs_the_fmu_in_process_and_agrees(built):
 
 
 def test_communication_step_is_split_into_equal_internal_steps(built):
+    """11, 10 and 1 internal steps (odd, even, one: the state and work buffers trade places after each) equal the
+    Python evaluation of the same steps, step after step."""
     component = built["Oscillator"][0]
     host = Host(built).start()
-    assert host.step(0.0, 0.0105) == OK  # 11 internal steps of 0.0105 / 11
-    reference = native_toy.reference_run(component, [2.0, 50.0, 0.5, 0.1, 0.001], [3.0], [0.0105])
-    assert host.get_real([X, V]) == reference[-1].tolist()
+    steps = [0.0105, 0.01, 0.001]
+    reference = native_toy.reference_run(component, [2.0, 50.0, 0.5, 0.1, 0.001], [3.0], steps)
+    t = 0.0
+    for step_size, expected in zip(steps, reference):
+        assert host.step(t, step_size) == OK
+        assert host.get_real([X, V]) == expected.tolist()
+        t += step_size
     host.free()
 
 

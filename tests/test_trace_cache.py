@@ -120,20 +120,21 @@ def test_the_key_changes_with_each_kind_of_input_of_the_trace(monkeypatch):
     assert len(set(keys.values()) | {base}) == len(keys) + 1, keys
 
 
-def test_a_one_byte_edit_of_any_traced_source_file_changes_the_source_digest(tmp_path):
+def test_a_one_byte_edit_of_any_traced_or_shipped_c_source_file_changes_the_source_digest(tmp_path):
     package = Path(raybot_fmu.__file__).parent
     copy = tmp_path / "raybot_fmu"
     shutil.copytree(package, copy, ignore=shutil.ignore_patterns("__pycache__"))
     digest = source_digest.__wrapped__  # not the per-process memo: the files change under it here
     assert digest(copy) == source_digest()
     seen = {source_digest()}
-    for name in ("multibody/kernels.py", "linalg.py", "spatial.py", "compiled.py", "hydro/loads.py"):
+    for name in ("multibody/kernels.py", "linalg.py", "spatial.py", "compiled.py", "hydro/loads.py",
+                 "fmi/native/fmi2_runtime.c", "fmi/native/cosim_loop.c"):
         f = copy / name
         text = f.read_text()
         f.write_text(text.replace("1", "2", 1))
         seen.add(digest(copy))
         f.write_text(text)
-    assert len(seen) == 6 and digest(copy) == source_digest()
+    assert len(seen) == 8 and digest(copy) == source_digest()
 
 
 def test_content_without_a_digest_is_refused_not_keyed_by_its_repr():

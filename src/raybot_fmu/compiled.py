@@ -49,12 +49,15 @@ import numpy as np
 from .errors import RaybotError
 
 # C flags of every compiled Function: portable (no -march), no contraction into FMA (bitwise equal
-# to CasADi's virtual machine and across builds), position independent, a shared library.
+# to CasADi's virtual machine and across builds), position independent, a shared library. CasADi's C
+# defines its helpers (casadi_sq, casadi_copy, casadi_fabs, ...) as global functions: in position-independent
+# code the compiler may not inline a global function (another library could interpose it) unless told
+# -fno-semantic-interposition — with it chain9's step takes ~20 % fewer instructions, bitwise the same results.
 # Tracing applies numpy to object arrays of SX scalars: casadi's legacy numpy behaviour, kept silently (no
 # per-call notice on the user's terminal).
 casadi.GlobalOptions.setNumpyMode(-1)
 
-C_FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
+C_FLAGS = ("-O3", "-ffp-contract=off", "-fno-semantic-interposition", "-fPIC", "-shared", "-std=c99")
 STATUS_OK, STATUS_NOT_CONVERGED = 0, 1
 
 
@@ -464,9 +467,10 @@ def cached_library(source: str, include: tuple[Path, ...] = (), cache_dir: Path 
 
 @functools.cache
 def source_digest(root: Path = Path(__file__).parent) -> str:
-    """Digest of the Python sources of a package (default raybot_fmu): names and bytes of every .py file."""
+    """Digest of the sources of a package (default raybot_fmu): names and bytes of every .py file and of the C
+    it ships (the native FMUs' runtime and the master's step loop: a build made with other C is another build)."""
     h = hashlib.sha256()
-    for f in sorted(root.rglob("*.py")):
+    for f in sorted(p for pattern in ("*.py", "*.c", "*.h") for p in root.rglob(pattern)):
         h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 

@@ -38,6 +38,10 @@ for _prefix, _uri in NS.items():
 SSD_NAME = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
+# libcosim's fixed-step algorithm steps the components on a pool of worker threads (one per core unless the
+# SSD's numWorkerThreads says otherwise); with 0 it steps them in the calling thread. The components' steps take
+# microseconds, less than a thread hand-off: raybot_full's native SSP runs ~1.5x faster with 0 (docs/performance.md).
+LIBCOSIM_WORKER_THREADS = 0
 
 
 class SspError(RaybotError):
@@ -149,7 +153,8 @@ def ssd_xml(name: str, elements: Sequence[Element], connections: Sequence[Connec
              **{base: str(power) for base, power in unit_exponents(unit).items()})
     experiment = _sub(root, "ssd:DefaultExperiment", startTime=_number(start_time), stopTime=_number(stop_time))
     annotation = _sub(_sub(experiment, "ssd:Annotations"), "ssc:Annotation", type="com.opensimulationplatform")
-    _sub(_sub(annotation, "osp:Algorithm"), "osp:FixedStepAlgorithm", baseStepSize=_number(step_size))
+    _sub(_sub(annotation, "osp:Algorithm"), "osp:FixedStepAlgorithm", baseStepSize=_number(step_size),
+         numWorkerThreads=str(LIBCOSIM_WORKER_THREADS))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

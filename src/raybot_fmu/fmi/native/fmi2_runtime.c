@@ -16,6 +16,7 @@
  */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -106,9 +107,17 @@ static double *rb_value_of(rb_instance *inst, const rb_variable *v) {
                                                                                   : &inst->y[v->offset];
 }
 
-/* The index of the first NaN or infinite value, or -1. */
+/* The index of the first NaN or infinite value, or -1. A double is not finite when its 11 exponent bits are all
+ * ones; adding 1 at the lowest exponent bit then carries into the sign bit. So one branch-free pass over all
+ * values (which the compiler vectorizes) decides, and only a value that is not finite costs the search for it. */
 static int rb_first_non_finite(const double *values, int n) {
+    uint64_t bits, any = 0;
     int i;
+    for (i = 0; i < n; i++) {
+        memcpy(&bits, &values[i], sizeof bits);
+        any |= (bits & UINT64_C(0x7ff0000000000000)) + UINT64_C(0x0010000000000000);
+    }
+    if (!(any >> 63)) return -1;
     for (i = 0; i < n; i++)
         if (!isfinite(values[i])) return i;
     return -1;
@@ -454,7 +463,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real H, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     rb_instance *inst = c;
     const char *call = "fmi2DoStep";
-    double q, h, residual = 0.0;
+    double q, h, residual = 0.0, *from, *to, *swap;
     long n, i;
     int bad, not_converged = 0;
     (void)noSetFMUStatePriorToCurrentPoint;
@@ -477,14 +486,16 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real H, fmi2Boolean noSet
     n = (long)ceil(q - 1e-9);
     if (n < 1) n = 1;
     h = H / (double)n;
-    memcpy(inst->x_work, inst->x, sizeof(double) * (size_t)RB_MODEL.n_x);
+    /* internal step i reads `from` and writes `to`: the state inst->x stays as it is until every step is kept */
+    from = inst->x;
+    to = inst->x_next;
     for (i = 0; i < n; i++) {
         double now = t + (double)i * h;
-        inst->arg[0] = inst->x_work;
+        inst->arg[0] = from;
         inst->arg[1] = inst->u;
         inst->arg[2] = inst->c;
         inst->arg[3] = &h;
-        inst->res[0] = inst->x_next;
+        inst->res[0] = to;
         inst->res[1] = inst->y_next;
         inst->res[2] = inst->status;
         if (RB_MODEL.step.eval(inst->arg, inst->res, inst->iw, inst->w, inst->mem_step) != 0) {
@@ -507,16 +518,22 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real H, fmi2Boolean noSet
             inst->last_step = fmi2Discard;
             return fmi2Discard;
         }
-        if ((bad = rb_first_non_finite(inst->x_next, RB_MODEL.n_x)) >= 0) {
+        if ((bad = rb_first_non_finite(to, RB_MODEL.n_x)) >= 0) {
             rb_log(inst, fmi2Discard, call, "state x[%d] = %g at t = %g s is not finite; step discarded, state kept at "
-                   "t = %g s", bad, inst->x_next[bad], now + h, t);
+                   "t = %g s", bad, to[bad], now + h, t);
             inst->last_step = fmi2Discard;
             return fmi2Discard;
         }
-        memcpy(inst->x_work, inst->x_next, sizeof(double) * (size_t)RB_MODEL.n_x);
+        from = to;
+        to = to == inst->x_next ? inst->x_work : inst->x_next;
     }
-    memcpy(inst->x, inst->x_work, sizeof(double) * (size_t)RB_MODEL.n_x);
-    memcpy(inst->y, inst->y_next, sizeof(double) * (size_t)RB_MODEL.n_y);
+    /* keep the steps: the last buffer written becomes the state (and the state's buffer a work buffer) */
+    inst->x_work = inst->x;
+    inst->x_next = to;
+    inst->x = from;
+    swap = inst->y;
+    inst->y = inst->y_next;
+    inst->y_next = swap;
     inst->time = t + H;
     if (not_converged) {
         rb_log(inst, fmi2Warning, call, "the solver stopped at its iteration limit in %d of %ld internal steps of "
