@@ -22,7 +22,7 @@ internal step is >= H), with the masters of --masters:
                calling thread)
   libcosim-pool  the same with the step size given to libcosim, which then makes its own fixed-step algorithm:
                a pool of one worker thread per core steps the components
-RTF = simulated time / wall time (> 1: faster than real time), the best of --repeat runs (the
+RTF = simulated time / wall time (> 1: faster than real time), the best of --repeat runs and their median (the
 machine is shared: the best run is the least disturbed one; the masters take turns, one run each per round,
 so a load that comes and goes disturbs them alike). Under the table, per row: our master's time per step
 against libcosim's and the Python loop's. Each FMI run is in a child process
@@ -38,6 +38,7 @@ import cProfile
 import json
 import os
 import pstats
+import statistics
 import subprocess
 import sys
 import sysconfig
@@ -171,8 +172,9 @@ def main() -> None:
     print("|---|---|---|" + "---|" * len(masters))
     profiles = {}
 
-    def cell(w: float, loop: str | None = None) -> str:
-        return f"{stop / w:.3g} ({1e3 * w / round(stop / h):.3f} ms/step{f', {loop} loop' if loop else ''})"
+    def cell(w: float, loop: str | None = None, median: float | None = None) -> str:
+        spread = f"; median of the runs {stop / median:.3g}" if median is not None else ""
+        return f"{stop / w:.3g} ({1e3 * w / round(stop / h):.3f} ms/step{f', {loop} loop' if loop else ''}{spread})"
 
     ratios = []
     for v in vehicles:
@@ -186,7 +188,8 @@ def main() -> None:
             if args.profile:
                 profiles[(v, b)] = _run_child("ours", v, b, stop, h, True, args.output_interval)["profile"]
             print(f"| {Path(v).stem} | {b} | {mono} | " + " | ".join(
-                cell(walls[m], runs[m][0].get("loop")) for m in masters) + " |", flush=True)
+                cell(walls[m], runs[m][0].get("loop"), statistics.median(r["wall"] for r in runs[m])) for m in masters)
+                + " |", flush=True)
             if "ours" in walls:
                 ratios.append(f"{Path(v).stem}, {b}: ours ({runs['ours'][0]['loop']} loop) takes " + ", ".join(
                     f"{walls['ours'] / walls[m]:.2f}x the time per step of {titles[m]}"

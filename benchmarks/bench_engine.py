@@ -1,6 +1,6 @@
 """Microseconds per step of the compiled multibody step against MuJoCo's mj_step on the same mechanism.
 
-Run:  .venv/bin/pip install mujoco && .venv/bin/python benchmarks/bench_engine.py [--steps N]
+Run:  .venv/bin/pip install mujoco && .venv/bin/python benchmarks/bench_engine.py [--steps N] [--repeat R]
 
 For each case the vehicle spec is written as the equivalent MJCF (the same bodies, masses, inertias about
 the same CGs, the same hinge joints at the same anchors and axes, the same initial joint angles and rates and
@@ -9,7 +9,7 @@ root velocity; gravity; no contacts) and both engines step it at dt = 1 ms from 
   carries), evaluated in a loop (`evaluate`, ~0.3 us of call overhead), and `multibody.step` (the Python
   call with its state object);
 - MuJoCo: `mj_step(model, data, nstep)` (its C loop, Euler integrator, generalized coordinates).
-Every number is the best of three timed runs, in the same process, one after the other.
+Every number is the best of --repeat timed runs (default 5), in the same process, ours and MuJoCo taking turns.
 """
 
 from __future__ import annotations
@@ -99,16 +99,19 @@ def mujoco_state(mj, spec, model, data):
     mujoco.mj_forward(model, data)
 
 
-def best_of_three(fn, n_steps):
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        fn(n_steps)
-        best = min(best, (time.perf_counter() - t0) / n_steps * 1e6)
+def best_in_turns(fns, n_steps, repeat):
+    """Microseconds per step of each fn(n) -> the best of `repeat` timed runs, the fns taking turns (one run each
+    per round), so a load that comes and goes disturbs them alike."""
+    best = [np.inf] * len(fns)
+    for _ in range(repeat):
+        for k, (fn, n) in enumerate(zip(fns, n_steps)):
+            t0 = time.perf_counter()
+            fn(n)
+            best[k] = min(best[k], (time.perf_counter() - t0) / n * 1e6)
     return best
 
 
-def bench(name, spec, n_steps):
+def bench(name, spec, n_steps, repeat):
     import mujoco
     model = compile_model(spec)
     state = initial_state(model, spec)
@@ -129,22 +132,23 @@ def bench(name, spec, n_steps):
     mj_model = mujoco.MjModel.from_xml_string(mjcf(spec))
     mj_data = mujoco.MjData(mj_model)
     mujoco_state(mujoco, spec, mj_model, mj_data)
-    ours_c = best_of_three(compiled_steps, n_steps)
-    ours_py = best_of_three(python_steps, max(n_steps // 5, 50))
-    theirs = best_of_three(lambda n: mujoco.mj_step(mj_model, mj_data, nstep=n), n_steps)
+    ours_c, ours_py, theirs = best_in_turns(
+        [compiled_steps, python_steps, lambda n: mujoco.mj_step(mj_model, mj_data, nstep=n)],
+        [n_steps, max(n_steps // 5, 50), n_steps], repeat)
     return name, model.n_bodies, model.constraints.n_rows, ours_c, ours_py, theirs
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     cases = [("chain3, LGS", hinge_chain(3)), ("chain9, LGS", hinge_chain(9)),
              ("chain9, sequential", hinge_chain(9, "sequential")), ("double_pendulum", load_vehicle("double_pendulum"))]
     print("| case | bodies | rows | ours, compiled step | ours, `multibody.step` | MuJoCo `mj_step` | compiled / MuJoCo |")
     print("|---|---|---|---|---|---|---|")
     for name, spec in cases:
-        name, n, rows, c, py, mj = bench(name, spec, args.steps)
+        name, n, rows, c, py, mj = bench(name, spec, args.steps, args.repeat)
         print(f"| {name} | {n} | {rows} | {c:.1f} µs | {py:.1f} µs | {mj:.2f} µs | {c / mj:.1f}× |")
 
 
