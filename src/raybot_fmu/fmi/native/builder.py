@@ -3,7 +3,7 @@
 The FMU holds modelDescription.xml, binaries/linux64/<Model>.so (compiled here with the machine's C
 compiler and `compiled.C_FLAGS`; it needs only libc and libm), with `cross=True` also
 binaries/win64/<Model>.dll and binaries/darwin64/<Model>.dylib (cross-compiled with the zig C compiler
-of the `ziglang` package, same flags; built here, never run here), sources/ (<Model>.c, the runtime and its
+of the `ziglang` package, `CROSS_FLAGS`; built here, never run here), sources/ (<Model>.c, the runtime and its
 header: fmpy's `build_platform_binary` rebuilds the binary from them against the FMI 2.0 headers) and
 documentation/index.html and model.png (fmi/documentation.py). FMUs are cached by content (the generated C, the runtime, the model
 description and documentation, the flags and the compiler) under <cache>/native/<key>/; <cache>/native/recipes/
@@ -39,6 +39,9 @@ from .csource import RUNTIME_DIR, RUNTIME_FILES, model_source
 
 PLATFORM = "linux64"
 CROSS_TARGETS = {"win64": ("x86_64-windows-gnu", "dll"), "darwin64": ("x86_64-macos", "dylib")}  # FMI 2 names
+# the cross targets' flags: C_FLAGS without -fno-semantic-interposition, which only ELF libraries need (a DLL's or a
+# dylib's own calls are not interposed; clang says the flag is unused there)
+CROSS_FLAGS = tuple(f for f in C_FLAGS if f != "-fno-semantic-interposition")
 
 
 def zig_compiler() -> str | None:
@@ -119,7 +122,7 @@ def _write_fmu(out: Path, model: str, files: dict[str, bytes], compiler: str, zi
                 scratch = Path(tmp) / platform  # zig writes a .pdb beside a .dll: only the binary goes in
                 scratch.mkdir()
                 compile_c([source], scratch / f"{model}.{suffix}", include=include, compiler=zig,
-                          flags=("cc", "-target", target, *C_FLAGS))
+                          flags=("cc", "-target", target, *CROSS_FLAGS))
                 (tree / "binaries" / platform).mkdir()
                 shutil.move(scratch / f"{model}.{suffix}", tree / "binaries" / platform / f"{model}.{suffix}")
             built += f"; {', '.join(CROSS_TARGETS)} cross-compiled with {zig} in {time.perf_counter() - start:.2f} s"
