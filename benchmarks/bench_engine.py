@@ -6,7 +6,8 @@ For each case the vehicle spec is written as the equivalent MJCF (the same bodie
 the same CGs, the same hinge joints at the same anchors and axes, the same initial joint angles and rates and
 root velocity; gravity; no contacts) and both engines step it at dt = 1 ms from the same state:
 - ours: the whole step compiled to C (multibody.engine.compiled_step, the code RigidBodyDynamics.fmu
-  carries), evaluated in a loop (`evaluate`, ~0.3 us of call overhead), and `multibody.step` (the Python
+  carries), evaluated in a loop, each step from the state the last one ended in (`evaluate` and a copy of x+
+  into x, ~0.5 us of overhead), and `multibody.step` (the Python
   call with its state object);
 - MuJoCo: `mj_step(model, data, nstep)` (its C loop, Euler integrator, generalized coordinates).
 Every number is the best of --repeat timed runs (default 5), in the same process, ours and MuJoCo taking turns.
@@ -125,9 +126,12 @@ def bench(name, spec, n_steps, repeat):
         for _ in range(n):
             s = step(model, s, w, u, DT)
 
+    x_in, x_out = kernel.inputs[0], kernel.outputs[0]
+
     def compiled_steps(n):
-        for _ in range(n):
+        for _ in range(n):  # each step from the state the last one ended in, as mj_step's do
             kernel.evaluate()
+            np.copyto(x_in, x_out)
 
     mj_model = mujoco.MjModel.from_xml_string(mjcf(spec))
     mj_data = mujoco.MjData(mj_model)
