@@ -83,8 +83,9 @@ def child(mode: str, vehicle: str, build: str, stop: float, h: float, profile: b
     log_output_level(CosimLogLevel.ERROR)
     if mode == "libcosim":  # the SSD's algorithm: its baseStepSize and numWorkerThreads
         from raybot_fmu.fmi.ssp import read_ssp
-        if read_ssp(Path(ssp)).step_size != h:
-            raise SystemExit(f"libcosim runs the SSD's step {read_ssp(Path(ssp)).step_size:g} s, not --step-size {h:g}")
+        step = read_ssp(Path(ssp)).step_size
+        if step != h:
+            raise SystemExit(f"libcosim runs the SSD's step {step:g} s, not --step-size {h:g}")
         execution = CosimExecution.from_ssp_file(ssp)
     else:  # libcosim-pool: a step size given, so libcosim's own fixed-step algorithm with a thread per core
         execution = CosimExecution.from_ssp_file(ssp, step_size=int(round(h * 1e9)))

@@ -39,7 +39,7 @@ from .hydro import FilterState, HydroModel, compile_hydro
 from .hydro.loads import compiled_step as hydro_kernel
 from .hydro.parameters import parameter_values as hydro_parameters
 from .multibody import BodyState, MultibodyModel, compile_model, initial_state, joint_state
-from .multibody.engine import compiled_step as dynamics_kernel
+from .multibody.engine import compiled_step as dynamics_kernel, stepped_state
 from .spec import VehicleSpec
 
 
@@ -224,16 +224,7 @@ def _after(model: SystemModel, t: float, z: np.ndarray, y: np.ndarray, dt: float
     finite = np.isfinite(wrenches).all(axis=1)
     if not finite.all():  # a finite state whose loads overflow: the run is blowing up
         raise DivergedError(model.hydro.names[int(np.argmin(finite))], start, dt)
-    x_d = z[n_c + n_a + n_h:]
-    finite = (np.isfinite(x_d[:3 * N].reshape(N, 3)).all(axis=1) & np.isfinite(x_d[3 * N:7 * N].reshape(N, 4)).all(axis=1)
-              & np.isfinite(x_d[7 * N:13 * N].reshape(N, 6)).all(axis=1))
-    if not finite.all():
-        raise DivergedError(body.body_names[int(np.argmin(finite))], t, dt)
-    iterations, pos_res, vel_res, converged = report.tolist()
-    new_body = BodyState(t=t, r=x_d[:3 * N].reshape(N, 3).copy(), q=x_d[3 * N:7 * N].reshape(N, 4).copy(),
-                         nu=x_d[7 * N:13 * N].reshape(N, 6).copy(), acceleration=x_d[13 * N:19 * N].reshape(N, 6).copy(),
-                         iterations=int(iterations), position_residual=pos_res, velocity_residual=vel_res,
-                         converged=bool(converged), system=x_d[19 * N:].copy())
+    new_body = stepped_state(body, z[n_c + n_a + n_h:], report, t, dt)
     tail = rest[body.coords.size + 6 * N:]
     return SystemState(
         t, new_body, FilterState(z[n_c + n_a + 1:n_c + n_a + n_h].reshape(N, 2).copy()),

@@ -313,13 +313,20 @@ def step(model: MultibodyModel, state: BodyState, wrenches, joint_efforts, dt: f
     x[19 * N:] = state.system if state.system is not None else 0.0  # no cache: recompute
     u[:6 * N], u[6 * N:], h_in[0] = wrenches.reshape(-1), joint_efforts, h
     kernel.evaluate()
-    x_new, report = kernel.outputs
-    if not math.isfinite(float(x_new[:13 * N].sum())):
+    return stepped_state(model, *kernel.outputs, state.t + h, h)
+
+
+def stepped_state(model: MultibodyModel, x_new, report, t: float, h: float) -> BodyState:
+    """The BodyState at t of the compiled step's outputs x+ and report (copies); DivergedError naming the first
+    body whose r, q or nu is not finite (the step of size h that ended at t)."""
+    N = model.n_bodies
+    if not math.isfinite(float(x_new[:13 * N].sum())):  # NaN/inf somewhere, or a sum that overflowed
         finite = (np.isfinite(x_new[:3 * N].reshape(N, 3)).all(axis=1) & np.isfinite(x_new[3 * N:7 * N].reshape(N, 4)).all(axis=1)
                   & np.isfinite(x_new[7 * N:13 * N].reshape(N, 6)).all(axis=1))
-        raise DivergedError(model.body_names[int(np.argmin(finite))], state.t + h, h)
+        if not finite.all():
+            raise DivergedError(model.body_names[int(np.argmin(finite))], t, h)
     iterations, pos_res, vel_res, converged = report.tolist()
-    return BodyState(t=state.t + h, r=x_new[:3 * N].reshape(N, 3).copy(), q=x_new[3 * N:7 * N].reshape(N, 4).copy(),
+    return BodyState(t=t, r=x_new[:3 * N].reshape(N, 3).copy(), q=x_new[3 * N:7 * N].reshape(N, 4).copy(),
                      nu=x_new[7 * N:13 * N].reshape(N, 6).copy(), acceleration=x_new[13 * N:19 * N].reshape(N, 6).copy(),
                      iterations=int(iterations), position_residual=pos_res, velocity_residual=vel_res,
                      converged=bool(converged), system=x_new[19 * N:].copy())
